@@ -13,6 +13,9 @@ Conventions (see DESIGN.md):
   ``transl`` and the object pose live) into the project world: metres, right-handed, z up,
   ground the plane z = 0. Native y-down cameras and y-up worlds are handled by this matrix, so
   the body parameters stay exactly those of the dataset and reproduce its fits.
+- ``BodyState.model`` says which body renders the frame: ``"open"`` (the built-in open body,
+  SMPL family) or ``"user"`` (the user's model file of that family and gender, ``--body-model``).
+  Readers asked to use the open body retarget their poses and set ``"open"`` themselves.
 - ``ObjectState.pose`` is the template-to-native 4x4 transform (scale allowed, e.g. OMOMO);
   articulated templates add one 4x4 per part, relative to the template frame.
 """
@@ -39,8 +42,13 @@ class BodyState:
     transl: np.ndarray
     subject: str
     expression: np.ndarray | None = None
+    model: str = "user"
 
     def __post_init__(self) -> None:
+        if self.model not in ("open", "user"):
+            raise ValueError(f"body model must be 'open' or 'user', got {self.model!r}")
+        if self.model == "open" and self.family != "smpl":
+            raise ValueError("the open body is an SMPL-family model; its frames need family 'smpl'")
         if self.family not in BODY_FAMILIES:
             raise ValueError(f"unknown body family {self.family!r}; expected one of {BODY_FAMILIES}")
         if self.gender not in GENDERS:

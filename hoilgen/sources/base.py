@@ -1,0 +1,43 @@
+"""What every source offers the render loop: an ordered list of sequences, their frames, templates.
+
+A source is deterministic: the same constructor arguments give the same sequences and frames, so
+a render can be split into parts, run by several workers, or resumed, and still match.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import Protocol
+
+from hoilgen.sources.frame import Frame, ObjectTemplate
+
+
+@dataclass(frozen=True)
+class SequenceRef:
+    """One sequence of a source: its id (unique within the dataset), length and frame rate."""
+
+    dataset: str
+    sequence: str
+    n_frames: int
+    fps: float
+
+
+class Source(Protocol):
+    """A dataset reader or a procedural generator, as the render loop sees it."""
+
+    name: str  # dataset name written to shards, e.g. "behave"
+    kind: str  # "real" or "procedural"
+    fps: float
+
+    def sequences(self) -> Iterable[SequenceRef]:
+        """The sequences in a fixed order; procedural sources may yield without end."""
+        ...
+
+    def frames(self, ref: SequenceRef) -> Iterator[Frame]:
+        """The frames of one sequence, in time order."""
+        ...
+
+    def template(self, name: str) -> ObjectTemplate:
+        """The object template a frame's ``ObjectState.template`` names."""
+        ...
