@@ -1,0 +1,1 @@
+"""Builders of small fixture files that several test modules share."""
