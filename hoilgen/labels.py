@@ -1,0 +1,269 @@
+"""Per-frame labels: human-object contact, keypoints, keypoint contact, per-point labels, the human box.
+
+Contact follows the paper's supplement (S4): a mesh vertex is in contact when its distance to the
+*surface* of the other mesh (human -> object and object -> human) is below a threshold (5 cm).
+Distances are exact point-to-triangle distances, computed only where they can matter: query
+vertices inside the other mesh's bounding box grown by the threshold, against the triangles whose
+bounding sphere reaches within the threshold (found with a KD-tree over triangle centres).
+
+Vertex -> face rule: a face is in contact when at least two of its three vertices are (majority).
+Measured against the exact 5 cm surface band (area of each face within 5 cm of the other mesh,
+``tests/test_labels.py``), majority labels the band with fewer wrong faces than "any vertex"
+(which grows the band by one ring of faces) or "all vertices" (which shrinks it by one ring).
+
+Every ray hit takes the label of the face it hit; background hits get part 25 and contact 255.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+CONTACT_THRESHOLD = 0.05  # metres (paper S4)
+KEYPOINT_JOINTS = (0, 1, 2, 4, 5, 7, 8, 12, 15, 16, 17, 18, 19, 20, 21)
+N_KEYPOINTS = len(KEYPOINT_JOINTS) + 1  # + the object centroid
+OBJECT_KEYPOINT = len(KEYPOINT_JOINTS)
+OBJECT_PART = 24
+BACKGROUND_PART = 25
+CONTACT_UNDEFINED = 255
+
+# Triangles are bucketed by bounding radius so one long sliver does not widen every search.
+_RADIUS_BUCKET_RATIO = 2.0
+
+
+def point_triangle_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Exact Euclidean distance from each point to the matching triangle ``(a, b, c)``, (N,).
+
+    Vectorised Voronoi-region test (Ericson, *Real-Time Collision Detection*, 5.1.5); degenerate
+    (zero-area) triangles fall back to the distance to their three edges.
+    """
+    p, a, b, c = (np.asarray(x, dtype=np.float64) for x in (points, a, b, c))
+    ab, ac, ap = b - a, c - a, p - a
+    bp, cp = p - b, p - c
+    d1 = _dot(ab, ap)
+    d2 = _dot(ac, ap)
+    d3 = _dot(ab, bp)
+    d4 = _dot(ac, bp)
+    d5 = _dot(ab, cp)
+    d6 = _dot(ac, cp)
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        denom = va + vb + vc
+        v = vb / denom
+        w = vc / denom
+
+    in_a = (d1 <= 0) & (d2 <= 0)
+    in_b = (d3 >= 0) & (d4 <= d3)
+    in_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    in_c = (d6 >= 0) & (d5 <= d6)
+    in_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    in_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+
+    # The closest point as a + s*ab + t*ac; the first region that holds wins.
+    regions = [in_a, in_b, in_ab, in_c, in_ac, in_bc]
+    zero, one = np.zeros_like(d1), np.ones_like(d1)
+    s = np.select(regions, [zero, one, t_ab, zero, zero, 1.0 - t_bc], default=v)
+    t = np.select(regions, [zero, zero, zero, one, t_ac, t_bc], default=w)
+    dist = np.linalg.norm(ap - ab * s[:, None] - ac * t[:, None], axis=1)
+
+    bad = ~np.isfinite(dist)
+    if bad.any():
+        pb, ab_, bb, cb = p[bad], a[bad], b[bad], c[bad]
+        dist[bad] = np.minimum.reduce(
+            [_point_segment_distance(pb, ab_, bb), _point_segment_distance(pb, bb, cb), _point_segment_distance(pb, cb, ab_)]
+        )
+    return dist
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", x, y)
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    length2 = _dot(ab, ab)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(length2 > 0, _dot(p - a, ab) / length2, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(p - (a + ab * t[:, None]), axis=1)
+
+
+def within_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, threshold: float) -> np.ndarray:
+    """Which points lie closer than ``threshold`` to the surface of the mesh ``(vertices, faces)``, (N,) bool.
+
+    Exact: only pairs that provably cannot come within the threshold are left out (points outside
+    the mesh's box, triangles outside the points' box, triangles whose bounding sphere is too far),
+    and every remaining point-triangle pair gets its exact distance.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    result = np.zeros(len(points), dtype=bool)
+    if len(points) == 0 or len(faces) == 0:
+        return result
+
+    near = np.flatnonzero(_inside_box(points, vertices.min(axis=0) - threshold, vertices.max(axis=0) + threshold))
+    if len(near) == 0:
+        return result
+    query = points[near]
+    candidate = _faces_touching_box(vertices, faces, query.min(axis=0) - threshold, query.max(axis=0) + threshold)
+    if len(candidate) == 0:
+        return result
+
+    tri = vertices[faces[candidate]]  # (C, 3, 3)
+    centre = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
+    query_tree = cKDTree(query)
+    for bucket in _radius_buckets(radius):
+        reach = threshold + radius[bucket].max()
+        pairs = query_tree.sparse_distance_matrix(cKDTree(centre[bucket]), reach, output_type="ndarray")
+        if len(pairs) == 0:
+            continue
+        fi = bucket[pairs["j"]]
+        keep = pairs["v"] < threshold + radius[fi]
+        qi = pairs["i"][keep].astype(np.int64)
+        fi = fi[keep]
+        d = point_triangle_distance(query[qi], tri[fi, 0], tri[fi, 1], tri[fi, 2])
+        result[near[qi[d < threshold]]] = True
+    return result
+
+
+def _inside_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+
+
+def _faces_touching_box(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Indices of faces whose bounding box meets the box ``[lo, hi]`` (outcodes: a face is out when
+    all three of its vertices lie beyond the same side)."""
+    code = np.zeros(len(vertices), dtype=np.uint8)
+    for axis in range(3):
+        code |= (vertices[:, axis] < lo[axis]).astype(np.uint8) << np.uint8(2 * axis)
+        code |= (vertices[:, axis] > hi[axis]).astype(np.uint8) << np.uint8(2 * axis + 1)
+    common = code[faces[:, 0]] & code[faces[:, 1]] & code[faces[:, 2]]
+    return np.flatnonzero(common == 0)
+
+
+def _radius_buckets(radius: np.ndarray) -> list[np.ndarray]:
+    """Indices of triangles grouped so that radii within a group differ by at most a factor of two."""
+    smallest = max(float(radius.min()), 1e-6)
+    level = np.floor(np.log(np.maximum(radius, smallest) / smallest) / np.log(_RADIUS_BUCKET_RATIO)).astype(np.int64)
+    order = np.argsort(level, kind="stable")
+    cuts = np.flatnonzero(np.diff(level[order])) + 1
+    return np.split(order, cuts)
+
+
+def mesh_contact(
+    human_vertices: np.ndarray,
+    human_faces: np.ndarray,
+    object_vertices: np.ndarray,
+    object_faces: np.ndarray,
+    threshold: float = CONTACT_THRESHOLD,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex contact both ways: (human vertex -> object surface, object vertex -> human surface)."""
+    human = within_distance(human_vertices, object_vertices, object_faces, threshold)
+    obj = within_distance(object_vertices, human_vertices, human_faces, threshold)
+    return human, obj
+
+
+def face_contact(vertex_contact: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face contact from vertex contact: at least two of the face's three vertices (see module doc)."""
+    return vertex_contact[np.asarray(faces)].sum(axis=1) >= 2
+
+
+def point_labels(
+    hit_part: np.ndarray,
+    hit_contact: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point ``part`` and ``contact`` arrays (u1) from the hit faces' labels.
+
+    ``hit_part`` holds 0-23, 24 (object) or 25 (background) per point; ``hit_contact`` the hit
+    face's contact flag. Background points get contact 255 (undefined).
+    """
+    part = np.asarray(hit_part, dtype=np.uint8)
+    contact = np.where(part == BACKGROUND_PART, CONTACT_UNDEFINED, np.asarray(hit_contact, dtype=np.uint8))
+    return part, contact.astype(np.uint8)
+
+
+def surface_centroid(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted centroid of a mesh surface (3,): independent of how finely it is tessellated."""
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    total = area.sum()
+    if total <= 0:
+        return np.asarray(vertices, dtype=np.float64).mean(axis=0)
+    return (tri.mean(axis=1) * area[:, None]).sum(axis=0) / total
+
+
+def keypoints(joints24: np.ndarray, object_centroid: np.ndarray | None, object_visible: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The 16 keypoints (15 SMPL joints + object centroid) and their visibility.
+
+    Human joints are always marked visible: the rendered body gives their exact position even where
+    the joint itself is occluded, so every one is a valid target. The object keypoint is visible
+    only when an object is present and was hit by at least one ray (``object_visible``); without an
+    object it is zero and not visible.
+    """
+    kp = np.zeros((N_KEYPOINTS, 3), dtype=np.float64)
+    kp[: len(KEYPOINT_JOINTS)] = np.asarray(joints24)[list(KEYPOINT_JOINTS)]
+    visible = np.ones(N_KEYPOINTS, dtype=bool)
+    if object_centroid is None:
+        visible[OBJECT_KEYPOINT] = False
+    else:
+        kp[OBJECT_KEYPOINT] = object_centroid
+        visible[OBJECT_KEYPOINT] = bool(object_visible)
+    return kp, visible
+
+
+def keypoint_contact(
+    human_vertex_contact: np.ndarray, vertex_parts: np.ndarray, object_vertex_contact: np.ndarray | None
+) -> np.ndarray:
+    """Keypoint contact (16,) u1: a joint is in contact if any vertex of its part is; the object if any of its vertices is."""
+    in_contact = np.zeros(24, dtype=bool)
+    in_contact[np.asarray(vertex_parts)[np.asarray(human_vertex_contact, dtype=bool)]] = True
+    out = np.zeros(N_KEYPOINTS, dtype=np.uint8)
+    out[: len(KEYPOINT_JOINTS)] = in_contact[list(KEYPOINT_JOINTS)]
+    if object_vertex_contact is not None:
+        out[OBJECT_KEYPOINT] = bool(np.any(object_vertex_contact))
+    return out
+
+
+def human_box(vertices: np.ndarray, joints24: np.ndarray) -> np.ndarray:
+    """The human's 7-DoF box (cx, cy, cz, length, width, height, yaw), z up, in the vertices' frame.
+
+    Yaw is the body's heading: the horizontal direction perpendicular to the hip line (left hip
+    minus right hip) pointing forward; length runs along the heading, width along the hips, and
+    the box is the tight extent of the vertices in that orientation.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    j = np.asarray(joints24, dtype=np.float64)
+    left = j[1] - j[2]
+    forward = np.array([left[1], -left[0]])  # left x up, on the ground plane
+    yaw = float(np.arctan2(forward[1], forward[0])) if np.hypot(*forward) > 1e-9 else 0.0
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    along = v[:, 0] * cos + v[:, 1] * sin
+    across = -v[:, 0] * sin + v[:, 1] * cos
+    lo = np.array([along.min(), across.min(), v[:, 2].min()])
+    hi = np.array([along.max(), across.max(), v[:, 2].max()])
+    mid = 0.5 * (lo + hi)
+    centre = np.array([mid[0] * cos - mid[1] * sin, mid[0] * sin + mid[1] * cos, mid[2]])
+    return np.concatenate([centre, hi - lo, [yaw]])
+
+
+def smpl_pose72(pose: np.ndarray, family: str) -> np.ndarray:
+    """A frame's absolute pose as SMPL's 72 values.
+
+    SMPL-H and SMPL-X share SMPL's first 22 joints (root + 21 body joints); SMPL's two hand joints
+    (22, 23) have no counterpart there (the fingers replace them) and are set to zero.
+    """
+    pose = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if family == "smpl":
+        return pose[:72].copy()
+    out = np.zeros(72, dtype=np.float64)
+    out[:66] = pose[:66]
+    return out
