@@ -253,17 +253,3 @@ def human_box(vertices: np.ndarray, joints24: np.ndarray) -> np.ndarray:
     mid = 0.5 * (lo + hi)
     centre = np.array([mid[0] * cos - mid[1] * sin, mid[0] * sin + mid[1] * cos, mid[2]])
     return np.concatenate([centre, hi - lo, [yaw]])
-
-
-def smpl_pose72(pose: np.ndarray, family: str) -> np.ndarray:
-    """A frame's absolute pose as SMPL's 72 values.
-
-    SMPL-H and SMPL-X share SMPL's first 22 joints (root + 21 body joints); SMPL's two hand joints
-    (22, 23) have no counterpart there (the fingers replace them) and are set to zero.
-    """
-    pose = np.asarray(pose, dtype=np.float64).reshape(-1)
-    if family == "smpl":
-        return pose[:72].copy()
-    out = np.zeros(72, dtype=np.float64)
-    out[:66] = pose[:66]
-    return out

@@ -162,14 +162,3 @@ def test_surface_centroid_ignores_tessellation():
     finer.vertices[:, 0] += 0  # same surface, more vertices on some faces
     np.testing.assert_allclose(labels.surface_centroid(box.vertices, box.faces), [1, 2, 3], atol=1e-12)
     np.testing.assert_allclose(labels.surface_centroid(finer.vertices, finer.faces), [1, 2, 3], atol=1e-12)
-
-
-def test_smpl_pose72_maps_smplh_and_smplx():
-    smplh = np.arange(156, dtype=float)
-    out = labels.smpl_pose72(smplh, "smplh")
-    np.testing.assert_array_equal(out[:66], smplh[:66])
-    assert np.all(out[66:] == 0)
-    smplx = np.arange(165, dtype=float)
-    np.testing.assert_array_equal(labels.smpl_pose72(smplx, "smplx")[:66], smplx[:66])
-    smpl = np.arange(72, dtype=float)
-    np.testing.assert_array_equal(labels.smpl_pose72(smpl, "smpl"), smpl)

@@ -1,0 +1,78 @@
+"""One frame's scene: the posed human with per-face parts, the object, and the static background.
+
+The human and the object change every frame and go into a ray-casting scene (a BVH each, built
+per frame). The background (the tilted ground plane, walls, clutter boxes) never changes within
+a sequence and is intersected analytically, exactly (ray-plane, ray-box slabs); a ray's first hit
+is the nearer of the two. Hit kinds: human, object, background, or a miss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hoilgen.placement import Box, Plane
+
+HUMAN, OBJECT, BACKGROUND, MISS = 0, 1, 2, -1
+
+
+def intersect_plane(origins: np.ndarray, directions: np.ndarray, plane: Plane) -> np.ndarray:
+    """Ray parameter of the first hit with ``plane`` (N,), ``inf`` where a ray is parallel or points away."""
+    o = np.asarray(origins, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    denom = d @ plane.normal
+    num = (plane.point - o) @ plane.normal
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = num / denom
+    return np.where((denom != 0) & (t > 0), t, np.inf)
+
+
+def intersect_box(origins: np.ndarray, directions: np.ndarray, box: Box) -> np.ndarray:
+    """Ray parameter of the entry into the oriented ``box`` (N,), ``inf`` on a miss (slab test).
+
+    Rays starting inside the box count as misses: placement keeps the sensor out of every box.
+    """
+    o = (np.asarray(origins, dtype=np.float64) - box.centre) @ box.rotation
+    d = np.asarray(directions, dtype=np.float64) @ box.rotation
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t1 = (-box.half - o) * inv
+        t2 = (box.half - o) * inv
+    near = np.nanmax(np.minimum(t1, t2), axis=1)
+    far = np.nanmin(np.maximum(t1, t2), axis=1)
+    return np.where((near <= far) & (near > 0), near, np.inf)
+
+
+def intersect_background(origins: np.ndarray, directions: np.ndarray, ground: Plane, boxes: tuple[Box, ...]) -> np.ndarray:
+    """Ray parameter of the first background hit (N,): ground plane or any box; ``inf`` on a miss."""
+    t = intersect_plane(origins, directions, ground)
+    for box in boxes:
+        t = np.minimum(t, intersect_box(origins, directions, box))
+    return t
+
+
+@dataclass(frozen=True, eq=False)
+class Hits:
+    """First hits of a frame's rays: ray parameter ``t`` (N,) f8 (``inf`` on a miss), ``kind`` (N,) i1
+    (HUMAN, OBJECT, BACKGROUND, MISS) and ``face`` (N,) i8 (face index within the hit mesh, -1 otherwise)."""
+
+    t: np.ndarray
+    kind: np.ndarray
+    face: np.ndarray
+
+
+def nearest_hits(mesh_t: np.ndarray, mesh_kind: np.ndarray, mesh_face: np.ndarray, background_t: np.ndarray) -> Hits:
+    """Merge the mesh scene's hits with the analytic background's: the nearer one wins per ray.
+
+    A tie (a foot exactly on the ground) goes to the mesh, so body surfaces are never lost to it.
+    """
+    mesh_t = np.asarray(mesh_t, dtype=np.float64)
+    background_wins = background_t < mesh_t
+    t = np.where(background_wins, background_t, mesh_t)
+    kind = np.where(background_wins, BACKGROUND, mesh_kind).astype(np.int8)
+    face = np.where(background_wins, -1, mesh_face).astype(np.int64)
+    missed = ~np.isfinite(t)
+    kind[missed] = MISS
+    face[missed] = -1
+    return Hits(t=t, kind=kind, face=face)

@@ -1,0 +1,72 @@
+"""Frame scenes (hoilgen.scene): exact analytic background, hit merging, and mesh assembly."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from hoilgen import scene
+from hoilgen.placement import Box, Plane
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def test_ray_plane_hits_and_misses():
+    plane = Plane(point=np.array([0.0, 0, 0]), normal=_unit([0.02, 0.0, 1.0]))
+    dirs = _unit([[0.0, 0, -1], [-1.0, 0, 0.0], [0.0, 0, 1], [1.0, 0, 0.0]])
+    origins = np.tile([0.0, 0, 2], (4, 1))
+    t = scene.intersect_plane(origins, dirs, plane)
+    assert t[0] == pytest.approx(2.0)
+    hit = origins[1] + t[1] * dirs[1]  # the plane rises towards -x: a horizontal ray meets it at x = -100
+    assert abs(hit @ plane.normal) < 1e-9 and hit[0] == pytest.approx(-100.0)
+    assert np.isinf(t[2]) and np.isinf(t[3])  # pointing away; running away from the rising side
+
+
+def test_ray_box_matches_trimesh_mesh_intersection():
+    rng = np.random.default_rng(0)
+    rot = trimesh.transformations.rotation_matrix(0.6, [0, 0, 1])[:3, :3]
+    box = Box(centre=np.array([5.0, 1.0, 0.5]), rotation=rot, half=np.array([0.5, 1.5, 0.75]))
+    mesh = trimesh.creation.box(extents=2 * box.half)
+    transform = np.eye(4)
+    transform[:3, :3], transform[:3, 3] = rot, box.centre
+    mesh.apply_transform(transform)
+    origins = np.tile([0.0, 0.0, 1.0], (400, 1))
+    dirs = _unit(np.column_stack([np.ones(400) * 5, rng.uniform(-3, 5, 400), rng.uniform(-1.5, 1.5, 400)]))
+    t = scene.intersect_box(origins, dirs, box)
+    locations, ray_index, _ = mesh.ray.intersects_location(origins, dirs, multiple_hits=True)
+    expected = np.full(400, np.inf)
+    dist = np.linalg.norm(locations - origins[ray_index], axis=1)
+    np.minimum.at(expected, ray_index, dist)
+    assert np.isfinite(expected).sum() > 50 and np.isinf(expected).sum() > 50
+    np.testing.assert_allclose(t, expected, rtol=1e-6)
+
+
+def test_axis_parallel_rays_on_a_box():
+    box = Box(centre=np.zeros(3), rotation=np.eye(3), half=np.ones(3))
+    origins = np.array([[-5.0, 0, 0], [-5.0, 2, 0], [-5.0, 1.0, 0]])
+    dirs = np.array([[1.0, 0, 0]] * 3)
+    t = scene.intersect_box(origins, dirs, box)
+    assert t[0] == pytest.approx(4.0) and np.isinf(t[1])
+
+
+def test_background_takes_the_nearest_surface():
+    ground = Plane(point=np.zeros(3), normal=np.array([0.0, 0, 1]))
+    wall = Box(centre=np.array([3.0, 0, 1]), rotation=np.eye(3), half=np.array([0.1, 5, 2]))
+    origins = np.tile([0.0, 0, 1.8], (2, 1))
+    dirs = _unit([[1.0, 0, -0.1], [1.0, 0, -1.0]])
+    t = scene.intersect_background(origins, dirs, ground, (wall,))
+    assert (origins[0] + t[0] * dirs[0])[0] == pytest.approx(2.9)  # the wall's face
+    assert (origins[1] + t[1] * dirs[1])[2] == pytest.approx(0.0)  # the ground, in front of the wall
+
+
+def test_nearest_hits_merges_and_prefers_the_mesh_on_ties():
+    mesh_t = np.array([1.0, 5.0, np.inf, 2.0, np.inf])
+    kind = np.array([scene.HUMAN, scene.OBJECT, scene.MISS, scene.HUMAN, scene.MISS])
+    face = np.array([10, 20, -1, 30, -1])
+    back = np.array([3.0, 4.0, 7.0, 2.0, np.inf])
+    hits = scene.nearest_hits(mesh_t, kind, face, back)
+    np.testing.assert_array_equal(hits.kind, [scene.HUMAN, scene.BACKGROUND, scene.BACKGROUND, scene.HUMAN, scene.MISS])
+    np.testing.assert_array_equal(hits.face, [10, -1, -1, 30, -1])
+    np.testing.assert_array_equal(hits.t, [1.0, 4.0, 7.0, 2.0, np.inf])
