@@ -95,14 +95,19 @@ def point_contact_loss(logits: Tensor, contact: Tensor) -> Tensor:
 
 
 def keypoint_coord_loss(pred: Tensor, target: Tensor, visible: Tensor) -> Tensor:
-    """MSE over the coordinates of visible keypoints: ``Σ_vis ‖p - g‖² / (3 · n_vis)``."""
+    """MSE over the coordinates of visible keypoints: ``Σ_vis ‖p - g‖² / (3 · n_vis)``.
+
+    Hidden keypoints are masked out (not multiplied by 0), so a NaN placeholder cannot leak in.
+    """
     if pred.shape != target.shape:
         raise ValueError(f"predicted keypoints {tuple(pred.shape)} vs targets {tuple(target.shape)}")
-    weight = visible.float()
-    n = weight.sum()
-    if float(n) == 0.0:
+    visible = visible.bool()
+    n = visible.sum()
+    if int(n) == 0:
         return _zero(pred)
-    return (((pred.float() - target.float()) ** 2).sum(-1) * weight).sum() / (3.0 * n)
+    diff = pred.float() - target.float()
+    diff = torch.where(visible[..., None], diff, torch.zeros_like(diff))
+    return (diff**2).sum() / (3.0 * n)
 
 
 def keypoint_contact_loss(logits: Tensor, contact: Tensor) -> Tensor:

@@ -40,7 +40,7 @@ def _sample_mean(values: np.ndarray, vis: np.ndarray) -> float:
     keep = n > 0
     if not keep.any():
         return float("nan")
-    return float(((values * vis).sum(1)[keep] / n[keep]).mean())
+    return float((np.where(vis, values, 0.0).sum(1)[keep] / n[keep]).mean())
 
 
 def mpjpe(pred: Any, gt: Any, visible: Any | None = None) -> float:
@@ -88,8 +88,9 @@ class PoseMetrics:
             raise ValueError(f"batch has {err.shape[1]} joints, earlier batches had {len(self._joint_counts)}")
         self._joint_counts += vis.sum(0)
         for name, values in per_metric.items():
-            self._sample_sums[name] += float(((values * vis).sum(1)[keep] / n[keep]).sum())
-            self._joint_sums[name] += (values * vis).sum(0)
+            masked = np.where(vis, values, 0.0)
+            self._sample_sums[name] += float((masked.sum(1)[keep] / n[keep]).sum())
+            self._joint_sums[name] += masked.sum(0)
 
     def compute(self) -> dict[str, float]:
         """``mpjpe`` (mm), ``pck3``, ``pck5`` (%) and ``samples`` (samples with a visible joint)."""

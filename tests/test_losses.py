@@ -42,6 +42,11 @@ def test_keypoint_coord_loss_counts_visible_keypoints_only():
     visible = torch.tensor([[True, True, True], [True, True, False]])
     assert keypoint_coord_loss(pred, target, visible).item() == pytest.approx(0.25 / (3 * 5))
     assert keypoint_coord_loss(pred, target, torch.zeros(2, 3, dtype=torch.bool)).item() == 0.0
+    target[1, 2] = float("nan")  # a hidden placeholder must not poison the loss or its gradient
+    pred.requires_grad_(True)
+    loss = keypoint_coord_loss(pred, target, visible)
+    loss.backward()
+    assert loss.item() == pytest.approx(0.25 / (3 * 5)) and torch.isfinite(pred.grad).all()
     with pytest.raises(ValueError):
         keypoint_coord_loss(pred[:, :2], target, visible)
 

@@ -75,3 +75,10 @@ def test_accumulator_matches_a_single_call_and_reports_names():
 def test_shape_mismatch_is_an_error():
     with pytest.raises(ValueError):
         mpjpe(np.zeros((2, 3, 3)), np.zeros((2, 4, 3)))
+
+
+def test_hidden_nan_placeholders_do_not_leak():
+    pred, gt, visible = _example()
+    gt[1, 1] = np.nan
+    assert math.isfinite(mpjpe(pred, gt, visible)) and math.isfinite(pck(pred, gt, visible))
+    assert np.isfinite(per_joint(pred, gt, visible)["mpjpe"]).all()

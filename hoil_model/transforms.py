@@ -1,0 +1,186 @@
+"""Per-frame transforms of the training data: pure functions over a sample dict of numpy arrays.
+
+A sample holds per-point arrays (``coord`` (n, 3) f32, ``part`` (n,) i64, ``contact`` (n,) i64,
+optional ``intensity`` (n,) f32) and per-frame arrays (``keypoints`` (K, 3) f32,
+``keypoint_visible`` (K,) bool, ``keypoint_contact`` (K,) f32, ``object_present`` bool,
+``center`` (3,) f32, plus ids). Every transform returns a new dict and leaves its input alone;
+random ones take an explicit ``np.random.Generator``.
+
+Training applies, in order: centring on the human box, object removal (p 0.5), left/right flip,
+rotation about z, scaling, jitter, optional point dropout, grid sampling (random point per voxel).
+Evaluation applies centring and deterministic grid sampling only.
+
+Object removal (the paper is silent on labels): the object's points go, its keypoint becomes
+invisible with contact 0, ``object_present`` becomes false, and, because contact in a shard means
+"touching the object", every human contact label (points and joints) becomes 0: a person with the
+object taken away touches nothing. Points the object occluded stay missing (the scan has a shadow).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hoilgen.errors import UserError
+
+Sample = dict[str, Any]
+
+POINT_KEYS = ("coord", "part", "contact", "intensity")
+OBJECT = 24
+CONTACT_UNDEFINED = 255
+KEYPOINT_JOINTS = (0, 1, 2, 4, 5, 7, 8, 12, 15, 16, 17, 18, 19, 20, 21)
+OBJECT_KEYPOINT = len(KEYPOINT_JOINTS)
+
+# Mirror images of the 24 SMPL parts (left <-> right), then object and background unchanged.
+_SMPL_MIRROR = (0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22)
+PART_FLIP = np.array(_SMPL_MIRROR + (24, 25), dtype=np.int64)
+KEYPOINT_FLIP = np.array([KEYPOINT_JOINTS.index(_SMPL_MIRROR[j]) for j in KEYPOINT_JOINTS] + [OBJECT_KEYPOINT])
+
+
+@dataclass
+class AugmentConfig:
+    """Training augmentation; the defaults are the paper's pre-training ones."""
+
+    object_removal: float = 0.5
+    flip: float = 0.5
+    rotate: bool = True
+    scale_min: float = 0.9
+    scale_max: float = 1.1
+    jitter_sigma: float = 0.005
+    jitter_clip: float = 0.02
+    point_dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("object_removal", "flip"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise UserError(f"data.{name} is a probability in [0, 1], got {getattr(self, name)}")
+        if not 0.0 <= self.point_dropout < 1.0:
+            raise UserError(f"data.point_dropout is a fraction in [0, 1), got {self.point_dropout}")
+        if not 0.0 < self.scale_min <= self.scale_max:
+            raise UserError(f"data.scale_min/scale_max need 0 < min ≤ max, got {self.scale_min}, {self.scale_max}")
+        if self.jitter_sigma < 0 or self.jitter_clip < 0:
+            raise UserError("data.jitter_sigma and data.jitter_clip must be ≥ 0")
+
+
+def _points(sample: Sample, keep: np.ndarray) -> Sample:
+    """The sample restricted to the points selected by ``keep`` (mask or indices)."""
+    out = dict(sample)
+    for key in POINT_KEYS:
+        if key in sample:
+            out[key] = sample[key][keep]
+    return out
+
+
+def _moved(sample: Sample, coord: np.ndarray, keypoints: np.ndarray) -> Sample:
+    out = dict(sample)
+    out["coord"] = coord.astype(np.float32)
+    out["keypoints"] = keypoints.astype(np.float32)
+    return out
+
+
+def center_on(sample: Sample, center: np.ndarray) -> Sample:
+    """Translate points and keypoints by ``-center`` (the human box centre) and record it."""
+    c = np.asarray(center, dtype=np.float32).reshape(3)
+    out = _moved(sample, sample["coord"] - c, sample["keypoints"] - c)
+    out["center"] = c
+    return out
+
+
+def remove_object(sample: Sample, min_points: int = 1) -> Sample:
+    """Drop the object: its points, its keypoint, and the human contact labels (module docstring).
+
+    Kept as is when fewer than ``min_points`` points would remain.
+    """
+    keep = sample["part"] != OBJECT
+    if keep.sum() < min_points:
+        return sample
+    out = _points(sample, keep)
+    contact = out["contact"].copy()
+    contact[contact != CONTACT_UNDEFINED] = 0
+    out["contact"] = contact
+    out["keypoint_visible"] = sample["keypoint_visible"].copy()
+    out["keypoint_visible"][OBJECT_KEYPOINT] = False
+    out["keypoint_contact"] = np.zeros_like(sample["keypoint_contact"])
+    out["object_present"] = False
+    return out
+
+
+def flip_y(sample: Sample) -> Sample:
+    """Mirror y (the sensor's left/right): left and right SMPL parts and keypoints swap."""
+    mirror = np.array([1.0, -1.0, 1.0], dtype=np.float32)
+    out = _moved(sample, sample["coord"] * mirror, (sample["keypoints"] * mirror)[KEYPOINT_FLIP])
+    out["part"] = PART_FLIP[sample["part"]]
+    out["keypoint_visible"] = sample["keypoint_visible"][KEYPOINT_FLIP]
+    out["keypoint_contact"] = sample["keypoint_contact"][KEYPOINT_FLIP]
+    return out
+
+
+def rotate_z(sample: Sample, angle: float) -> Sample:
+    """Rotate points and keypoints by ``angle`` radians about the z axis through the origin."""
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
+    return _moved(sample, sample["coord"] @ rot.T, sample["keypoints"] @ rot.T)
+
+
+def scale(sample: Sample, factor: float) -> Sample:
+    """Scale points and keypoints about the origin."""
+    f = np.float32(factor)
+    return _moved(sample, sample["coord"] * f, sample["keypoints"] * f)
+
+
+def jitter(sample: Sample, rng: np.random.Generator, sigma: float, clip: float) -> Sample:
+    """Add clipped Gaussian noise to every point (keypoints untouched)."""
+    noise = np.clip(rng.normal(0.0, sigma, sample["coord"].shape), -clip, clip)
+    return _moved(sample, sample["coord"] + noise, sample["keypoints"])
+
+
+def point_dropout(sample: Sample, rng: np.random.Generator, ratio: float) -> Sample:
+    """Drop a random ``ratio`` of the points (at least one point stays)."""
+    n = len(sample["coord"])
+    keep = rng.random(n) >= ratio
+    if n and not keep.any():
+        keep[rng.integers(n)] = True
+    return _points(sample, keep)
+
+
+def grid_sample(sample: Sample, grid_size: float, rng: np.random.Generator | None = None) -> Sample:
+    """Keep one point per ``grid_size`` voxel and add ``grid_coord`` (n, 3) i64.
+
+    Voxels are ``floor((coord - min) / grid_size)`` with ``min`` the sample's minimum before
+    sampling; the kept point is random with ``rng``, else the first in point order (eval). Every
+    label array follows its point.
+    """
+    coord = sample["coord"]
+    if len(coord) == 0:
+        out = dict(sample)
+        out["grid_coord"] = np.zeros((0, 3), dtype=np.int64)
+        return out
+    cell = np.floor((coord - coord.min(0)) / grid_size).astype(np.int64)
+    dims = cell.max(0) + 1
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    order = np.arange(len(key)) if rng is None else rng.permutation(len(key))
+    first = np.unique(key[order], return_index=True)[1]
+    keep = np.sort(order[first])
+    out = _points(sample, keep)
+    out["grid_coord"] = cell[keep]
+    return out
+
+
+def augment(sample: Sample, config: AugmentConfig, rng: np.random.Generator) -> Sample:
+    """The training augmentations (after centring, before grid sampling), each drawn from ``rng``."""
+    draws = rng.random(2)
+    if draws[0] < config.object_removal:
+        sample = remove_object(sample)
+    if draws[1] < config.flip:
+        sample = flip_y(sample)
+    if config.rotate:
+        sample = rotate_z(sample, rng.uniform(-np.pi, np.pi))
+    if config.scale_min != 1.0 or config.scale_max != 1.0:
+        sample = scale(sample, rng.uniform(config.scale_min, config.scale_max))
+    if config.jitter_sigma > 0:
+        sample = jitter(sample, rng, config.jitter_sigma, config.jitter_clip)
+    if config.point_dropout > 0:
+        sample = point_dropout(sample, rng, config.point_dropout)
+    return sample
