@@ -6,6 +6,10 @@ usage error) and ends as one line on stderr with exit status 2 (see :mod:`hoilge
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import typer
+
 from hoilgen import console
 
 app = console.make_app("hoilgen", "Render synthetic human-object-interaction LiDAR data into Zarr shards.")
@@ -14,6 +18,41 @@ app = console.make_app("hoilgen", "Render synthetic human-object-interaction LiD
 @app.callback()
 def _root() -> None:
     """Render synthetic human-object-interaction LiDAR data into Zarr shards."""
+
+
+# --- sensors, validate (library: hoilgen.sensors, hoilgen.shards) ------------------------------------
+
+
+@app.command("sensors")
+def sensors_command(
+    names: list[str] = typer.Argument(None, help="presets or sensor .toml files to show (default: all presets)"),
+) -> None:
+    """List sensor presets (or check user sensor files): channels, vertical FOV, azimuth step, rate, range."""
+    from hoilgen.sensors import describe, list_sensors, load_sensor
+
+    sensors = [load_sensor(n) for n in names] if names else list_sensors()
+    print(f"{'name':<12}{'channels':>9}  {'vertical FOV (deg)':<20}{'azimuth step':>13}{'columns':>9}"
+          f"{'rate':>8}  {'range (m)':<14}description")
+    for row in map(describe, sensors):
+        lo, hi = row["vfov_deg"]
+        near, far = row["range_m"]
+        print(f"{row['name']:<12}{row['channels']:>9}  {f'{lo:+.2f} .. {hi:+.2f}':<20}"
+              f"{row['azimuth_step_deg']:>12.4f}°{row['columns']:>9}{row['rotation_hz']:>6g} Hz"
+              f"  {f'{near:g} .. {far:g}':<14}{row['description']}")
+
+
+@app.command("validate")
+def validate_command(paths: list[Path] = typer.Argument(..., help="shard directories to check")) -> None:
+    """Check shards deeply; print OK or one line per problem. Exit status 2 if any shard is bad."""
+    from hoilgen.shards import validate_shard
+
+    bad = 0
+    for path in paths:
+        problems = validate_shard(path)
+        print("\n".join(problems) if problems else f"{path}: OK")
+        bad += bool(problems)
+    if bad:
+        raise typer.Exit(2)
 
 
 def main(argv: list[str] | None = None) -> None:
