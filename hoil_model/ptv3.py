@@ -209,6 +209,11 @@ def _order_permutation(n_orders: int, shuffle: bool) -> tuple[int, ...]:
     return tuple(torch.randperm(n_orders).tolist())
 
 
+def _linspace(end: float, n: int) -> list[float]:
+    """``n`` evenly spaced drop-path rates from 0 to ``end`` (PTv3's schedule over a stack of blocks)."""
+    return [end * i / (n - 1) if n > 1 else 0.0 for i in range(n)]
+
+
 def segment_max(x: torch.Tensor, index: torch.Tensor, n_segments: int) -> torch.Tensor:
     """Row-wise max of ``x`` (N, C) within each segment ``index`` (N,) → (n_segments, C)."""
     out = x.new_zeros(n_segments, x.shape[1])
@@ -420,7 +425,7 @@ class PTv3(nn.Module):
             raise ValueError(f"expected {stages - 1} pooling modules, got {len(pools)}")
         self.pools = nn.ModuleList(pools)
 
-        enc_rates = torch.linspace(0, c.drop_path, sum(c.enc_depths)).tolist()
+        enc_rates = _linspace(c.drop_path, sum(c.enc_depths))
         self.encoder = nn.ModuleList()
         for s in range(stages):
             rates = enc_rates[sum(c.enc_depths[:s]) : sum(c.enc_depths[: s + 1])]
@@ -432,7 +437,7 @@ class PTv3(nn.Module):
                 )
             )
 
-        dec_rates = torch.linspace(0, c.drop_path, max(sum(c.dec_depths), 1)).tolist()
+        dec_rates = _linspace(c.drop_path, sum(c.dec_depths))
         dec_in = list(c.dec_channels) + [c.enc_channels[-1]]
         self.unpools = nn.ModuleList()
         self.decoder = nn.ModuleList()  # index s: the stage that restores level s

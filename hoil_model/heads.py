@@ -1,0 +1,135 @@
+"""HOIL's keypoint queries, the cross-attention keypoint decoder, and the prediction heads.
+
+Following DAPT: K learnable keypoint queries (16 in pre-training) are updated by one post-norm
+``nn.TransformerDecoderLayer`` (self-attention over queries, cross-attention to points, FFN; 4 heads,
+dropout 0.1) after every decoder stage. The memory of a layer is that stage's point features,
+projected to the query width C and summed with an MLP encoding of the points' coordinates (so the
+attention "loads spatial coordinates": the values carry where the points are), padded per sample
+with a key-padding mask. Unlike DAPT, whose query width follows each stage's channels, the queries
+keep C = 256 throughout (the paper's query embedding dimension).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from hoilgen.errors import UserError
+
+
+@dataclass(frozen=True)
+class HeadsConfig:
+    """Widths of the point feature, queries and heads; the keypoint decoder's attention settings."""
+
+    num_classes: int = 26
+    num_keypoints: int = 16
+    feature_dim: int = 256  # C: F_dec^(0) and the keypoint queries
+    embed_dim: int = 128  # D of HOICL's f_proj_cl
+    decoder_heads: int = 4
+    decoder_dropout: float = 0.1
+    decoder_ffn_ratio: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("num_classes", "num_keypoints", "feature_dim", "embed_dim", "decoder_heads"):
+            if getattr(self, name) < 1:
+                raise UserError(f"model.heads.{name}: must be positive")
+        if self.feature_dim % self.decoder_heads:
+            raise UserError(f"model.heads.decoder_heads: {self.decoder_heads} heads do not divide feature_dim {self.feature_dim}")
+        if not 0.0 <= self.decoder_dropout < 1.0:
+            raise UserError("model.heads.decoder_dropout: must be in [0, 1)")
+        if self.decoder_ffn_ratio <= 0:
+            raise UserError("model.heads.decoder_ffn_ratio: must be positive")
+
+
+def mlp_head(in_channels: int, hidden: int, out_channels: int) -> nn.Sequential:
+    """The lightweight head MLP: Linear → LayerNorm → GELU → Linear."""
+    return nn.Sequential(nn.Linear(in_channels, hidden), nn.LayerNorm(hidden), nn.GELU(), nn.Linear(hidden, out_channels))
+
+
+class KeypointQueries(nn.Module):
+    """K learnable query embeddings, repeated over the batch; re-initialisable for fine-tuning."""
+
+    def __init__(self, num_keypoints: int, dim: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(num_keypoints, dim))
+        nn.init.normal_(self.weight, std=0.02)
+
+    @property
+    def num_keypoints(self) -> int:
+        return self.weight.shape[0]
+
+    def reinit(self, num_keypoints: int) -> None:
+        """Fresh embeddings for another keypoint set (e.g. Waymo's 14), on the same device."""
+        if num_keypoints < 1:
+            raise ValueError("num_keypoints must be positive")
+        weight = torch.empty(num_keypoints, self.weight.shape[1], device=self.weight.device, dtype=self.weight.dtype)
+        self.weight = nn.Parameter(nn.init.normal_(weight, std=0.02))
+
+    def forward(self, batch_size: int) -> torch.Tensor:
+        return self.weight.unsqueeze(0).expand(batch_size, -1, -1)
+
+
+def pad_per_sample(
+    x: torch.Tensor, batch: torch.Tensor, counts: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Flat (N, C) rows of contiguous samples → (B, L, C) zero-padded and a (B, L) padding mask (True = pad)."""
+    n_samples, width = counts.numel(), int(counts.max())
+    starts = torch.cumsum(counts, 0) - counts
+    position = torch.arange(x.shape[0], device=x.device) - starts[batch]
+    padded = x.new_zeros(n_samples, width, x.shape[1])
+    padded[batch, position] = x
+    mask = torch.arange(width, device=x.device)[None, :] >= counts[:, None]
+    return padded, mask
+
+
+class KeypointDecoderLayer(nn.Module):
+    """Update keypoint queries from one decoder stage's points (post-norm decoder layer)."""
+
+    def __init__(self, memory_channels: int, dim: int, heads: int = 4, dropout: float = 0.1, ffn_ratio: float = 4.0):
+        super().__init__()
+        self.memory_proj = (
+            nn.Identity() if memory_channels == dim else nn.Sequential(nn.Linear(memory_channels, dim), nn.LayerNorm(dim))
+        )
+        self.position = nn.Sequential(nn.Linear(3, dim), nn.GELU(), nn.Linear(dim, dim))
+        self.layer = nn.TransformerDecoderLayer(
+            dim, heads, dim_feedforward=int(dim * ffn_ratio), dropout=dropout, batch_first=True, norm_first=False
+        )
+
+    def forward(
+        self, queries: torch.Tensor, feat: torch.Tensor, coord: torch.Tensor, batch: torch.Tensor, counts: torch.Tensor
+    ) -> torch.Tensor:
+        memory = self.memory_proj(feat) + self.position(coord.to(feat.dtype))
+        memory, pad = pad_per_sample(memory, batch, counts)
+        return self.layer(queries, memory, memory_key_padding_mask=pad)
+
+
+class PointHeads(nn.Module):
+    """Per-point segmentation logits, contact logit and HOICL's L2-normalised embedding."""
+
+    def __init__(self, dim: int, num_classes: int, embed_dim: int):
+        super().__init__()
+        self.seg = mlp_head(dim, dim, num_classes)
+        self.contact = mlp_head(dim, dim, 1)
+        self.proj_cl = mlp_head(dim, dim, embed_dim)
+
+    def forward(self, feat: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {
+            "seg_logits": self.seg(feat),
+            "contact_logits": self.contact(feat).squeeze(-1),
+            "embedding": F.normalize(self.proj_cl(feat), dim=-1),
+        }
+
+
+class KeypointHeads(nn.Module):
+    """Per-query 3D coordinates (model frame, metres) and keypoint contact logit."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        self.coord = mlp_head(dim, dim, 3)
+        self.contact = mlp_head(dim, dim, 1)
+
+    def forward(self, queries: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {"keypoints": self.coord(queries), "keypoint_contact_logits": self.contact(queries).squeeze(-1)}
