@@ -19,13 +19,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from hoilgen.shards import BACKGROUND as BACKGROUND_PART
+from hoilgen.shards import CONTACT_UNDEFINED, KEYPOINT_JOINTS, N_KEYPOINTS, OBJECT_KEYPOINT
+from hoilgen.shards import OBJECT as OBJECT_PART
+
 CONTACT_THRESHOLD = 0.05  # metres (paper S4)
-KEYPOINT_JOINTS = (0, 1, 2, 4, 5, 7, 8, 12, 15, 16, 17, 18, 19, 20, 21)
-N_KEYPOINTS = len(KEYPOINT_JOINTS) + 1  # + the object centroid
-OBJECT_KEYPOINT = len(KEYPOINT_JOINTS)
-OBJECT_PART = 24
-BACKGROUND_PART = 25
-CONTACT_UNDEFINED = 255
 
 # Triangles are bucketed by bounding radius so one long sliver does not widen every search.
 _RADIUS_BUCKET_RATIO = 2.0

@@ -39,8 +39,9 @@ def intersect_box(origins: np.ndarray, directions: np.ndarray, box: Box) -> np.n
         inv = 1.0 / d
         t1 = (-box.half - o) * inv
         t2 = (box.half - o) * inv
-    near = np.nanmax(np.minimum(t1, t2), axis=1)
-    far = np.nanmin(np.maximum(t1, t2), axis=1)
+    lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)  # NaN (a ray grazing a slab's plane) is ignored below
+    near = np.fmax(np.fmax(lo[:, 0], lo[:, 1]), lo[:, 2])
+    far = np.fmin(np.fmin(hi[:, 0], hi[:, 1]), hi[:, 2])
     return np.where((near <= far) & (near > 0), near, np.inf)
 
 

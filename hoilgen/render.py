@@ -1,0 +1,544 @@
+"""The render loop: source frames -> posed meshes -> rays -> labelled points -> one shard.
+
+Work is cut into shards of ``shard_size`` consecutive source frames (the source's sequences
+concatenated); a shard depends only on the configuration and its index, so shards can be
+rendered in any order, by any number of workers, resumed, or split across machines
+(:mod:`hoilgen.workers` runs them). Per sequence: the whole sequence's path places the sensor,
+ground, wall and clutter (:mod:`hoilgen.placement`); the bodies of a sequence's frames are posed in
+batches. Per frame: mesh scene (human + object BVH), analytic background, window rays with a
+random phase, first hits, noise and dropout, labels (:mod:`hoilgen.labels`).
+
+Every random draw comes from ``hoilgen.seeding`` streams named by (seed, dataset, sequence,
+frame, purpose), so the same configuration gives byte-identical arrays whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hoilgen import labels, raycast, scene, seeding, sensors
+from hoilgen.body import BodyModel, load_body_model
+from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_axis_angle, to_smpl_pose
+from hoilgen.errors import UserError
+from hoilgen.placement import Box, PlacementConfig, Plane, SequencePlacement, place_sequence
+from hoilgen.shards import FrameRecord, ShardWriter
+from hoilgen.sources.base import SequenceRef, Source
+from hoilgen.sources.frame import Frame, ObjectTemplate
+
+SKIP_REASONS = ("invalid_input", "degenerate_mesh", "outside_fov", "too_few_points")
+DEFAULT_BEAMS = 64
+LBS_BATCH = 32  # frames posed at once: large enough to amortise, small enough to stay in cache
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Everything that decides a render's content (stored in every shard's ``generator`` attribute).
+
+    How the work is run (output folder, workers, part, resume) is not part of it: it never changes
+    a byte of the result.
+    """
+
+    dataset: str = "behave"
+    frames: int = 1000
+    beams: int | None = None  # uniform beams over ``vfov`` (64 when neither beams nor sensor is given)
+    sensor: str | None = None  # preset name or TOML path
+    vfov: tuple[float, float] = (-25.0, 3.0)
+    seed: int = 0
+    shard_size: int = 500
+    range_min: float = 5.0
+    range_max: float = 25.0
+    sensor_height: tuple[float, float] = (1.6, 2.0)
+    object_prob: float = 1.0
+    wall_prob: float = 0.3
+    clutter_prob: float = 0.3
+    backend: str = "auto"
+    min_points: int = 10
+    contact_threshold: float = labels.CONTACT_THRESHOLD
+    window_margin: float = 0.3  # metres around the human and object's box that rays still cover
+    background_depth: float = 3.0  # background farther than this behind the human and object is dropped
+    root: str | None = None
+    body_model: str = "open"
+    source_options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.beams is not None and self.sensor is not None:
+            raise UserError("give --beams (uniform beams) or --sensor (a preset or file), not both")
+        if self.frames < 1:
+            raise UserError(f"--frames must be at least 1, got {self.frames}")
+        if self.shard_size < 1:
+            raise UserError(f"--shard-size must be at least 1, got {self.shard_size}")
+        if self.min_points < 1:
+            raise UserError(f"--min-points must be at least 1, got {self.min_points}")
+        if not 0 < self.range_min <= self.range_max:
+            raise UserError(f"need 0 < --range-min <= --range-max, got {self.range_min} and {self.range_max}")
+        lo, hi = self.sensor_height
+        if not 0 < lo <= hi:
+            raise UserError(f"--sensor-height needs 0 < low <= high, got {lo},{hi}")
+        for name in ("object_prob", "wall_prob", "clutter_prob"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise UserError(f"--{name.replace('_', '-')} must lie in [0, 1], got {value}")
+        if self.contact_threshold <= 0:
+            raise UserError(f"the contact threshold must be positive, got {self.contact_threshold}")
+        if self.backend not in ("auto",) + raycast.BACKENDS:
+            raise UserError(f"unknown --backend {self.backend!r}; choose one of {', '.join(raycast.BACKENDS)}")
+
+    def placement(self) -> PlacementConfig:
+        return PlacementConfig(
+            range_min=self.range_min,
+            range_max=self.range_max,
+            sensor_height=self.sensor_height,
+            wall_prob=self.wall_prob,
+            clutter_prob=self.clutter_prob,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON values (tuples as lists)."""
+        out = dataclasses.asdict(self)
+        out["source_options"] = {k: v for k, v in self.source_options}
+        return json_ready(out)
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with tuples turned into lists, recursively (what a JSON round trip gives back)."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    return value
+
+
+def resolve_sensor(config: RenderConfig) -> sensors.Sensor:
+    """The sensor a configuration renders with: the named preset or file, else uniform beams."""
+    if config.sensor is not None:
+        return sensors.load_sensor(config.sensor)
+    return sensors.uniform_sensor(DEFAULT_BEAMS if config.beams is None else config.beams, vfov=config.vfov)
+
+
+# ----------------------------------------------------------------------------------------------- the plan
+
+
+@dataclass(frozen=True)
+class SequenceSlice:
+    """Frames ``start <= i < stop`` of one sequence (``index`` counts sequences from the source's start)."""
+
+    ref: SequenceRef
+    index: int
+    start: int
+    stop: int
+
+
+@dataclass(frozen=True)
+class ShardPlan:
+    """Shard ``index`` covers source frames ``[index * shard_size, ...)``: these slices."""
+
+    index: int
+    slices: tuple[SequenceSlice, ...]
+
+    @property
+    def n_frames(self) -> int:
+        return sum(s.stop - s.start for s in self.slices)
+
+
+def plan_shards(sequences: Iterable[SequenceRef], frames: int, shard_size: int) -> list[ShardPlan]:
+    """Cut the first ``frames`` frames of the concatenated sequences into shards of ``shard_size``.
+
+    Only ``SequenceRef.n_frames`` is read, so no frame is generated to find where a shard starts.
+    A source with fewer frames gives fewer (or smaller) shards.
+    """
+    slices: list[list[SequenceSlice]] = []
+    offset = 0
+    for index, ref in enumerate(sequences):
+        if offset >= frames:
+            break
+        n = min(int(ref.n_frames), frames - offset)
+        start = 0
+        while start < n:
+            shard = (offset + start) // shard_size
+            room = (shard + 1) * shard_size - (offset + start)
+            stop = min(n, start + room)
+            while len(slices) <= shard:
+                slices.append([])
+            slices[shard].append(SequenceSlice(ref=ref, index=index, start=start, stop=stop))
+            start = stop
+        offset += n
+    return [ShardPlan(index=i, slices=tuple(s)) for i, s in enumerate(slices)]
+
+
+# ----------------------------------------------------------------------------------------------- one frame
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceContext:
+    """What every frame of one sequence shares."""
+
+    ref: SequenceRef
+    placement: SequencePlacement
+    first_time: float
+    beam_bias: np.ndarray
+    object_kept: bool
+
+
+@dataclass(frozen=True, eq=False)
+class PosedFrame:
+    """A frame with its body posed (native frame of the source)."""
+
+    frame: Frame
+    model: BodyModel
+    vertices: np.ndarray  # (V, 3)
+    joints24: np.ndarray  # (24, 3)
+    rest_pelvis: np.ndarray  # (3,) pelvis at zero pose and zero translation
+
+
+@dataclass
+class ShardStats:
+    """Counts of one shard's frames: written, skipped by reason, points per written frame."""
+
+    written: int = 0
+    skipped: Counter = field(default_factory=Counter)
+    points: list[int] = field(default_factory=list)
+
+
+def render_frame(
+    posed: PosedFrame,
+    template: ObjectTemplate | None,
+    object_id: int,
+    context: SequenceContext,
+    sensor: sensors.Sensor,
+    config: RenderConfig,
+    n_betas: int,
+) -> FrameRecord | str:
+    """Render one posed frame into a shard record; a skip reason (one of :data:`SKIP_REASONS`) instead
+    when it cannot or should not be written. ``object_id`` keys the shard's objects table; betas are
+    zero-padded to the shard's ``n_betas``."""
+    frame = posed.frame
+    body = frame.body
+    if not (_finite(body.pose, body.betas, body.transl, frame.to_world) and (frame.object is None or _finite(frame.object.pose))):
+        return "invalid_input"
+    if not _finite(posed.vertices, posed.joints24):
+        return "degenerate_mesh"
+
+    placement = context.placement
+    time = frame.timestamp - context.first_time
+    sensor_pose = placement.sensor_pose(time)
+    native_to_world = _lifted(frame, placement)
+    native_to_sensor = np.linalg.solve(sensor_pose, native_to_world)
+    rot, shift = native_to_sensor[:3, :3], native_to_sensor[:3, 3]
+
+    human_v = posed.vertices @ rot.T + shift
+    joints = posed.joints24 @ rot.T + shift
+    faces = posed.model.faces
+    if _degenerate(human_v):
+        return "degenerate_mesh"
+
+    obj_v = obj_f = None
+    object_pose = np.eye(4)
+    if template is not None:
+        obj_v = template.posed_vertices(frame.object) @ rot.T + shift
+        obj_f = template.faces
+        if not _finite(obj_v) or _degenerate(obj_v) or len(obj_f) == 0 or obj_f.max() >= len(obj_v):
+            return "degenerate_mesh"
+        object_pose = native_to_world @ frame.object.pose
+
+    if not _in_vertical_fov(human_v, sensor):
+        return "outside_fov"
+    geometry = human_v if obj_v is None else np.concatenate([human_v, obj_v])
+    lo = geometry.min(axis=0) - config.window_margin
+    hi = geometry.max(axis=0) + config.window_margin
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    window = sensors.angular_window(corners, sensor, margin_deg=0.0)
+
+    streams = _FrameStreams(config.seed, frame.dataset, frame.sequence, frame.frame_index)
+    rays = sensors.sensor_rays(sensor, window, sensors.random_phase(sensor, streams.rng("phase")))
+    if len(rays) == 0:
+        return "outside_fov"
+
+    meshes = [(human_v, faces)] + ([] if obj_v is None else [(obj_v, obj_f)])
+    hits = raycast.build_scene(meshes, backend=config.backend, threads=1).cast(rays.origins, rays.directions)
+    ground, boxes = _background_in_sensor_frame(placement, sensor_pose)
+    background_t = scene.intersect_background(rays.origins, rays.directions, ground, boxes)
+    merged = scene.nearest_hits(hits.t, hits.geometry, hits.face, background_t)
+
+    ranges, keep = sensors.apply_sensor_noise(sensor, rays, merged.t, streams.rng("noise"), context.beam_bias)
+    keep &= merged.kind != scene.MISS
+    farthest = float(np.sqrt((geometry * geometry).sum(axis=1).max()))
+    keep &= (merged.kind != scene.BACKGROUND) | (merged.t <= farthest + config.background_depth)
+    kind, face = merged.kind[keep], merged.face[keep]
+    is_human = kind == scene.HUMAN
+    n_human = int(is_human.sum())
+    if n_human < config.min_points:
+        return "too_few_points"
+
+    if obj_v is not None:
+        human_vc, object_vc = labels.mesh_contact(human_v, faces, obj_v, obj_f, config.contact_threshold)
+        human_fc = labels.face_contact(human_vc, faces)
+        object_fc = labels.face_contact(object_vc, obj_f)
+    else:
+        human_vc = np.zeros(len(human_v), dtype=bool)
+        object_vc = None
+        human_fc = np.zeros(len(faces), dtype=bool)
+        object_fc = np.zeros(0, dtype=bool)
+
+    is_object = kind == scene.OBJECT
+    part, contact = _hit_labels(kind, face, posed.model.face_parts, human_fc, object_fc)
+    xyz = sensors.points_along_rays(rays.origins[keep], rays.directions[keep], ranges[keep])
+
+    centroid = None if obj_v is None else labels.surface_centroid(obj_v, obj_f)
+    keypoints, visible = labels.keypoints(joints, centroid, object_visible=bool(is_object.any()))
+    keypoint_contact = labels.keypoint_contact(human_vc, posed.model.vertex_parts, object_vc)
+    body_pose, transl = _placed_body(body.pose, body.family, posed, native_to_world)
+
+    betas = np.zeros(n_betas, dtype=np.float32)
+    betas[: min(n_betas, body.betas.size)] = body.betas[:n_betas]
+    return FrameRecord(
+        xyz=xyz,
+        part=part,
+        contact=contact,
+        ring=rays.ring[keep],
+        keypoints=keypoints,
+        keypoint_visible=visible,
+        keypoint_contact=keypoint_contact,
+        joints=joints,
+        body_pose=body_pose,
+        betas=betas,
+        transl=transl,
+        sensor_pose=sensor_pose,
+        box=labels.human_box(human_v, joints),
+        sequence=frame.sequence,
+        frame_index=int(frame.frame_index),
+        seed=seeding.seed(config.seed, frame.dataset, frame.sequence, frame.frame_index),
+        object_id=object_id if template is not None else -1,
+        object_pose=object_pose,
+    )
+
+
+@dataclass(frozen=True)
+class _FrameStreams:
+    """The named random streams of one frame."""
+
+    seed: int
+    dataset: str
+    sequence: str
+    frame: int
+
+    def rng(self, purpose: str) -> np.random.Generator:
+        return seeding.rng(self.seed, self.dataset, self.sequence, self.frame, purpose)
+
+
+def _hit_labels(
+    kind: np.ndarray, face: np.ndarray, human_face_parts: np.ndarray, human_fc: np.ndarray, object_fc: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-hit part and contact from one lookup table: human faces, then object faces, then background."""
+    n_human, n_object = len(human_face_parts), len(object_fc)
+    part_table = np.concatenate([human_face_parts, np.full(n_object, labels.OBJECT_PART), [labels.BACKGROUND_PART]])
+    contact_table = np.concatenate([human_fc, object_fc, [False]])
+    row = np.where(kind == scene.HUMAN, face, np.where(kind == scene.OBJECT, n_human + face, n_human + n_object))
+    return labels.point_labels(part_table[row], contact_table[row])
+
+
+def _finite(*arrays: np.ndarray) -> bool:
+    return all(bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def _degenerate(vertices: np.ndarray) -> bool:
+    """A mesh with no extent (every vertex in one place) cannot be hit meaningfully."""
+    return bool(np.ptp(vertices, axis=0).max() < 1e-6)
+
+
+def _lifted(frame: Frame, placement: SequencePlacement) -> np.ndarray:
+    """Native -> world: the source's ``to_world``, then lifted onto the tilted ground at the body's position."""
+    world_transl = frame.to_world[:3, :3] @ frame.body.transl + frame.to_world[:3, 3]
+    out = frame.to_world.copy()
+    out[2, 3] += float(placement.lift(world_transl[:2]))
+    return out
+
+
+def _in_vertical_fov(vertices: np.ndarray, sensor: sensors.Sensor) -> bool:
+    """Whether any beam's elevation falls inside the human's elevation span (sensor frame)."""
+    r = np.hypot(vertices[:, 0], vertices[:, 1])
+    lo_el, hi_el = math.inf, -math.inf
+    for offset in np.unique(sensor.origin_offsets_m):
+        el = np.degrees(np.arctan2(vertices[:, 2] - offset, r))
+        lo_el, hi_el = min(lo_el, float(el.min())), max(hi_el, float(el.max()))
+    beams = sensor.elevations_deg
+    return bool(np.any((beams >= lo_el) & (beams <= hi_el)))
+
+
+def _background_in_sensor_frame(placement: SequencePlacement, sensor_pose: np.ndarray) -> tuple[Plane, tuple[Box, ...]]:
+    rot, t = sensor_pose[:3, :3], sensor_pose[:3, 3]
+    ground = Plane(point=(placement.ground.point - t) @ rot, normal=placement.ground.normal @ rot)
+    boxes = tuple(Box(centre=(b.centre - t) @ rot, rotation=rot.T @ b.rotation, half=b.half) for b in placement.boxes)
+    return ground, boxes
+
+
+def _placed_body(pose: np.ndarray, family: str, posed: PosedFrame, native_to_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """SMPL-72 pose and translation that pose the body where it was rendered, in the world frame.
+
+    The root rotation is composed with the native -> world rotation; the translation is chosen so
+    that the rotated root joint lands where it is: ``transl = R (J0 + t) + s - J0``.
+    """
+    pose72 = to_smpl_pose(pose, family).astype(np.float64)
+    rot = native_to_world[:3, :3]
+    pose72[:3] = matrix_to_axis_angle(rot @ axis_angle_to_matrix(pose72[:3]))
+    pelvis = posed.joints24[0] @ rot.T + native_to_world[:3, 3]
+    return pose72, pelvis - posed.rest_pelvis
+
+
+# ----------------------------------------------------------------------------------------------- one shard
+
+
+def sequence_context(
+    source: Source, ref: SequenceRef, start: int, stop: int, config: RenderConfig, sensor: sensors.Sensor
+) -> tuple[SequenceContext, list[Frame]]:
+    """Read one sequence once: its whole path places it; frames ``start..stop`` are kept to render."""
+    path: list[np.ndarray] = []
+    kept: list[Frame] = []
+    first_time = last_time = None
+    for i, frame in enumerate(source.frames(ref)):
+        if i >= ref.n_frames:
+            break
+        if first_time is None:
+            first_time = float(frame.timestamp)
+        last_time = float(frame.timestamp)
+        to_world = frame.to_world
+        points = [frame.body.transl]
+        if frame.object is not None:
+            points.append(frame.object.pose[:3, 3])
+        for p in points:
+            world = to_world[:3, :3] @ p + to_world[:3, 3]
+            if np.all(np.isfinite(world)):
+                path.append(world[:2])
+        if start <= i < stop:
+            kept.append(frame)
+    if first_time is None:
+        raise UserError(f"{config.dataset}: sequence {ref.sequence!r} yielded no frames (it claims {ref.n_frames})")
+    path_xy = np.array(path) if path else np.zeros((1, 2))
+    rng = seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "placement")
+    placement = place_sequence(rng, config.placement(), path_xy, max(last_time - first_time, 0.0))
+    bias_rng = seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "beam-bias")
+    object_rng = seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "object")
+    context = SequenceContext(
+        ref=ref,
+        placement=placement,
+        first_time=first_time,
+        beam_bias=sensors.draw_beam_bias(sensor.noise, sensor.n_beams, bias_rng),
+        object_kept=bool(object_rng.random() < config.object_prob),
+    )
+    return context, kept
+
+
+def pose_frames(frames: list[Frame], models: Callable[[Frame], BodyModel]) -> Iterator[PosedFrame]:
+    """Pose frames in batches of up to :data:`LBS_BATCH` consecutive frames sharing one body model."""
+    i = 0
+    while i < len(frames):
+        model = models(frames[i])
+        j = i + 1
+        while j < len(frames) and j - i < LBS_BATCH and models(frames[j]) is model and _same_shape(frames[i], frames[j]):
+            j += 1
+        batch = frames[i:j]
+        pose = np.stack([f.body.pose for f in batch])
+        betas = np.stack([f.body.betas for f in batch])
+        transl = np.stack([f.body.transl for f in batch])
+        expression = None
+        if model.family == "smplx" and batch[0].body.expression is not None:
+            expression = np.stack([f.body.expression for f in batch])
+        with np.errstate(invalid="ignore", over="ignore"):
+            out = model.forward(pose, betas[:, : model.num_betas], transl, expression=expression)
+            rest = model.rest_joints(betas[:, : model.num_betas])[:, 0]
+        for k, frame in enumerate(batch):
+            yield PosedFrame(frame=frame, model=model, vertices=out.vertices[k], joints24=out.joints24[k], rest_pelvis=rest[k])
+        i = j
+
+
+def _same_shape(a: Frame, b: Frame) -> bool:
+    ea, eb = a.body.expression, b.body.expression
+    return a.body.betas.shape == b.body.betas.shape and (ea is None) == (eb is None) and (ea is None or ea.shape == eb.shape)
+
+
+class BodyModels:
+    """The body models one shard needs, loaded once each: (model, family, gender) -> BodyModel."""
+
+    def __init__(self, body_model: str) -> None:
+        self._user = body_model
+        self._loaded: dict[tuple[str, str, str], BodyModel] = {}
+
+    def __call__(self, frame: Frame) -> BodyModel:
+        body = frame.body
+        key = (body.model, body.family, body.gender)
+        if key not in self._loaded:
+            if body.model == "open":
+                self._loaded[key] = load_body_model("open", gender=body.gender)
+            else:
+                if self._user == "open":
+                    raise UserError(
+                        f"{frame.dataset} frames need a {body.family} body model file; pass --body-model DIR"
+                    )
+                self._loaded[key] = load_body_model(self._user, gender=body.gender, family=body.family)
+        return self._loaded[key]
+
+
+def render_shard(
+    source: Source,
+    plan: ShardPlan,
+    config: RenderConfig,
+    sensor: sensors.Sensor,
+    path: str | os.PathLike[str],
+    generator: dict[str, Any],
+    on_frame: Callable[[], None] | None = None,
+) -> ShardStats:
+    """Render one shard's frames into a new shard at ``path`` (written under a temporary name and
+    renamed into place when complete); skipped frames are counted in the shard's ``skipped``."""
+    sequences = [
+        sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor) for piece in plan.slices
+    ]
+    names = sorted({f.object.template for context, frames in sequences if context.object_kept
+                    for f in frames if f.object is not None})
+    templates = {name: source.template(name) for name in names}
+    object_ids = {name: i for i, name in enumerate(names)}
+    objects = {i: {"name": name, "category": templates[name].category} for name, i in object_ids.items()}
+    n_betas = max((f.body.betas.size for _, frames in sequences for f in frames), default=10)
+
+    models = BodyModels(config.body_model)
+    stats = ShardStats()
+    writer = ShardWriter(
+        path, dataset=source.name, source=source.kind, sensor=sensor.to_dict(), fps=float(source.fps),
+        generator=generator, objects=objects, n_betas=n_betas,
+    )
+    with writer:
+        for context, frames in sequences:
+            valid = [f for f in frames if _finite(f.body.pose, f.body.betas, f.body.transl)]
+            _skip(writer, stats, "invalid_input", len(frames) - len(valid), on_frame)
+            for posed in pose_frames(valid, models):
+                template = None
+                state = posed.frame.object
+                if state is not None and context.object_kept:
+                    template = templates[state.template]
+                object_id = -1 if template is None else object_ids[template.name]
+                result = render_frame(posed, template, object_id, context, sensor, config, n_betas)
+                if isinstance(result, str):
+                    _skip(writer, stats, result, 1, on_frame)
+                    continue
+                writer.add(result)
+                stats.written += 1
+                stats.points.append(result.n_points)
+                if on_frame:
+                    on_frame()
+    return stats
+
+
+def _skip(writer: ShardWriter, stats: ShardStats, reason: str, count: int, on_frame: Callable[[], None] | None) -> None:
+    if count <= 0:
+        return
+    writer.skip(reason, count)
+    stats.skipped[reason] += count
+    if on_frame:
+        for _ in range(count):
+            on_frame()

@@ -1,0 +1,333 @@
+"""Running a render: the output folder, ``--part`` slices, ``--resume``, a ``spawn`` process pool, progress.
+
+Shard ``i`` of a render is written to ``OUT/shard-{i:05d}.zarr``; part ``K/N`` renders shards
+``K-1, K-1+N, K-1+2N, ...`` so any number of machines can share one folder. A shard appears
+under its final name only when complete (:class:`hoilgen.shards.ShardWriter`), so after an
+interruption (even SIGKILL) ``--resume`` keeps every complete shard that validates and carries
+this render's settings, removes partial ones, and renders the rest: the result is exactly what an
+uninterrupted run gives. Workers are ``spawn``-ed processes (Open3D hangs across ``fork``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import queue
+import re
+import shutil
+import statistics
+import tempfile
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from hoilgen import __version__, raycast, render
+from hoilgen.errors import UserError
+from hoilgen.shards import open_shard, validate_shard
+from hoilgen.sources.registry import open_source
+
+SHARD_PATTERN = re.compile(r"^\.?shard-(\d{5,})\.zarr(\.partial|\.replaced)?$")
+PROGRESS_EVERY = 16  # frames between progress messages from a worker
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def shard_name(index: int) -> str:
+    return f"shard-{index:05d}.zarr"
+
+
+def parse_part(text: str) -> tuple[int, int]:
+    """``"K/N"`` -> ``(K, N)`` with ``1 <= K <= N``."""
+    match = re.fullmatch(r"\s*(\d+)\s*/\s*(\d+)\s*", str(text))
+    if not match:
+        raise UserError(f"--part must look like K/N (e.g. 2/8), got {text!r}")
+    k, n = int(match.group(1)), int(match.group(2))
+    if not 1 <= k <= n:
+        raise UserError(f"--part {k}/{n}: K must lie between 1 and N")
+    return k, n
+
+
+def parse_span(text: str, name: str) -> tuple[float, float]:
+    """``"H"`` or ``"LO,HI"`` -> ``(lo, hi)`` (a single value gives a fixed ``(H, H)``)."""
+    try:
+        values = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        raise UserError(f"{name} must be a number or LO,HI, got {text!r}") from None
+    if len(values) == 1:
+        values = values * 2
+    if len(values) != 2 or values[0] > values[1] or values[0] <= 0:
+        raise UserError(f"{name} must be a positive number or LO,HI with LO <= HI, got {text!r}")
+    return values[0], values[1]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a render runs (never what it produces)."""
+
+    out: Path
+    workers: int = 1
+    part: tuple[int, int] = (1, 1)
+    resume: bool = False
+    overwrite: bool = False
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise UserError(f"--workers must be at least 1, got {self.workers}")
+        k, n = self.part
+        if not 1 <= k <= n:
+            raise UserError(f"--part {k}/{n}: K must lie between 1 and N")
+        if self.resume and self.overwrite:
+            raise UserError("--resume and --overwrite exclude each other")
+
+
+@dataclass
+class RenderSummary:
+    """What a finished render reports."""
+
+    out: Path
+    shards: list[Path]
+    kept: int
+    written: int
+    skipped: dict[str, int]
+    points_per_frame: tuple[int, float, int] | None
+    elapsed: float
+    frames_planned: int
+
+    @property
+    def frames_per_second(self) -> float:
+        done = self.written + sum(self.skipped.values())
+        return done / self.elapsed if self.elapsed > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class ShardTask:
+    """One shard for one worker: everything needed to render it from scratch in a fresh process."""
+
+    config: render.RenderConfig
+    sensor: dict[str, Any]
+    plan: render.ShardPlan
+    path: Path
+    generator: dict[str, Any]
+
+
+def generator_attr(config: render.RenderConfig, plan: render.ShardPlan, n_shards: int) -> dict[str, Any]:
+    """The shard's ``generator`` attribute: package, version, seed, resolved configuration, its place."""
+    return render.json_ready({
+        "package": "hoilgen",
+        "version": __version__,
+        "seed": config.seed,
+        "config": config.to_dict(),
+        "shard": {"index": plan.index, "count": n_shards, "first_frame": plan.index * config.shard_size,
+                  "frames": plan.n_frames},
+    })
+
+
+def run_render(
+    config: render.RenderConfig,
+    options: RunOptions,
+    on_progress: Callable[[int], None] | None = None,
+) -> RenderSummary:
+    """Render ``config`` into ``options.out``; ``on_progress(n)`` is called as frames finish."""
+    start = time.perf_counter()
+    sensor = render.resolve_sensor(config)
+    config = replace(config, backend=_resolve_backend(config.backend))
+    out = _prepare_out(options.out)
+    source = open_source(config.dataset, root=config.root, body_model=config.body_model, seed=config.seed,
+                         **dict(config.source_options))
+    plans = render.plan_shards(source.sequences(), config.frames, config.shard_size)
+    k, n = options.part
+    mine = [p for p in plans if p.index % n == k - 1]
+    generators = {p.index: generator_attr(config, p, len(plans)) for p in mine}
+
+    leftovers = _own_entries(out, k, n)
+    if leftovers and not (options.resume or options.overwrite):
+        raise UserError(
+            f"{out} already holds shards of a render ({leftovers[0].name}, ...); "
+            "pass --resume to continue it or --overwrite to replace it"
+        )
+    if options.overwrite:
+        for entry in leftovers:
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+    kept = _keep_complete(out, mine, generators) if options.resume else set()
+
+    todo = [p for p in mine if p.index not in kept]
+    tasks = [ShardTask(config, sensor.to_dict(), p, out / shard_name(p.index), generators[p.index]) for p in todo]
+    if on_progress:
+        on_progress(sum(p.n_frames for p in mine if p.index in kept))
+    stats = _run_tasks(tasks, options.workers, on_progress)
+
+    skipped: Counter = Counter()
+    points: list[int] = []
+    for s in stats:
+        skipped.update(s.skipped)
+        points.extend(s.points)
+    kept_frames = 0
+    for index in sorted(kept):
+        shard = open_shard(out / shard_name(index))
+        counts = shard.offsets[1:] - shard.offsets[:-1]
+        points.extend(int(c) for c in counts)
+        skipped.update({str(r): int(c) for r, c in shard.attrs.get("skipped", {}).items()})
+        kept_frames += shard.n_frames
+    summary_points = (min(points), float(statistics.median(points)), max(points)) if points else None
+    return RenderSummary(
+        out=out,
+        shards=[out / shard_name(p.index) for p in mine],
+        kept=len(kept),
+        written=sum(s.written for s in stats) + kept_frames,
+        skipped=dict(sorted(skipped.items())),
+        points_per_frame=summary_points,
+        elapsed=time.perf_counter() - start,
+        frames_planned=sum(p.n_frames for p in mine),
+    )
+
+
+def _resolve_backend(backend: str) -> str:
+    if backend != "auto":
+        return backend
+    available = raycast.available_backends()
+    if not available:
+        raise UserError("no ray-casting backend can be imported (neither open3d nor embreex)")
+    return available[0]
+
+
+def _prepare_out(out: Path) -> Path:
+    """Create ``out`` if needed and prove it is writable; a clear error otherwise."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise UserError(f"cannot write to --out {out}: {exc.strerror or exc}") from None
+    return out
+
+
+def _own_entries(out: Path, k: int, n: int) -> list[Path]:
+    """Shards and partial shards in ``out`` that belong to part ``k/n`` (index = k-1 mod n)."""
+    found = []
+    for entry in sorted(out.iterdir()):
+        match = SHARD_PATTERN.match(entry.name)
+        if match and int(match.group(1)) % n == k - 1:
+            found.append(entry)
+    return found
+
+
+def _keep_complete(out: Path, mine: list[render.ShardPlan], generators: dict[int, dict[str, Any]]) -> set[int]:
+    """Indices of complete shards to keep; partial leftovers are removed. A complete shard of other
+    settings is an error (mixing renders would corrupt the dataset), an invalid one is redone."""
+    kept = set()
+    for entry in out.iterdir():
+        match = SHARD_PATTERN.match(entry.name)
+        if match and match.group(2):
+            shutil.rmtree(entry, ignore_errors=True)
+    for plan in mine:
+        path = out / shard_name(plan.index)
+        if not path.exists():
+            continue
+        if validate_shard(path):
+            shutil.rmtree(path)
+            continue
+        stored = open_shard(path).attrs.get("generator", {})
+        want = generators[plan.index]
+        if _settings(stored) != _settings(want):
+            raise UserError(
+                f"{path} was rendered with other settings than this command's; "
+                "use --overwrite to replace that render, or another --out"
+            )
+        if stored.get("shard") == want["shard"]:
+            kept.add(plan.index)
+        else:
+            shutil.rmtree(path)  # same settings, other --frames: this shard's frame range changed
+    return kept
+
+
+def _settings(generator: dict[str, Any]) -> dict[str, Any]:
+    """The parts of a generator attribute that must agree for shards to belong to one render
+    (``frames`` may grow between runs: shards whose range is unchanged stay valid)."""
+    config = dict(generator.get("config", {}))
+    config.pop("frames", None)
+    return {"version": generator.get("version"), "config": config}
+
+
+def _run_tasks(tasks: list[ShardTask], workers: int, on_progress: Callable[[int], None] | None) -> list[render.ShardStats]:
+    if not tasks:
+        return []
+    if workers == 1 or len(tasks) == 1:
+        return [render_task(task, on_progress) for task in tasks]
+    context = multiprocessing.get_context("spawn")
+    with _single_threaded_children(), context.Manager() as manager:
+        messages = manager.Queue()
+        with context.Pool(processes=min(workers, len(tasks))) as pool:
+            pending = [pool.apply_async(_pool_task, (task, messages)) for task in tasks]
+            while not all(p.ready() for p in pending):
+                _drain(messages, on_progress, timeout=0.2)
+            _drain(messages, on_progress, timeout=0.0)
+            return [p.get() for p in pending]
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Spawned workers start with one BLAS/OpenMP thread each (N workers on N cores, no oversubscription);
+    the parent's environment is restored afterwards."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
+    os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _drain(messages: Any, on_progress: Callable[[int], None] | None, timeout: float) -> None:
+    try:
+        while True:
+            n = messages.get(timeout=timeout) if timeout else messages.get_nowait()
+            if on_progress:
+                on_progress(n)
+            timeout = 0.0
+    except queue.Empty:
+        return
+
+
+def _pool_task(task: ShardTask, messages: Any) -> render.ShardStats:
+    counter = _Batched(lambda n: messages.put(n))
+    try:
+        return render_task(task, counter)
+    finally:
+        counter.flush()
+
+
+class _Batched:
+    """Forwards frame counts in batches of :data:`PROGRESS_EVERY` (each message crosses processes)."""
+
+    def __init__(self, send: Callable[[int], None]) -> None:
+        self._send = send
+        self._count = 0
+
+    def __call__(self, n: int = 1) -> None:
+        self._count += n
+        if self._count >= PROGRESS_EVERY:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._count:
+            self._send(self._count)
+            self._count = 0
+
+
+def render_task(task: ShardTask, on_progress: Callable[[int], None] | None = None) -> render.ShardStats:
+    """Render one shard from scratch (in this process): open the source, render, write."""
+    config = task.config
+    source = open_source(config.dataset, root=config.root, body_model=config.body_model, seed=config.seed,
+                         **dict(config.source_options))
+    sensor = render.sensors.Sensor.from_dict(task.sensor)
+    tick = (lambda: on_progress(1)) if on_progress else None
+    return render.render_shard(source, task.plan, config, sensor, task.path, task.generator, tick)
