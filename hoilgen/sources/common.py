@@ -1,0 +1,498 @@
+"""What the dataset readers share: selection, axis conventions, the ground, resampling, safe file reads.
+
+World (DESIGN.md): metres, right-handed, z up, the ground the plane z = 0. A reader keeps the
+dataset's body and object parameters exactly as released (native frame) and gives each frame a
+``to_world`` matrix. Where the release fixes the ground (OMOMO and AMASS: z-up, ground z = 0;
+HODome: y-up, ground y = 0) that matrix is a constant axis change. Where it does not (BEHAVE's
+Kinect colour camera and InterCap's camera 1, both y pointing down; CHAIRS' capture frame) the
+ground is estimated per sequence by :func:`fit_ground` from the lowest points of the posed body
+over the sequence, starting from the dataset's known "up" (camera -y) or, lacking one, from the
+body's own upright direction (:func:`body_up`).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hoilgen.errors import UserError
+from hoilgen.sources.frame import BodyState, Frame, ObjectState
+
+# Native-to-world rotations (4x4) for the two conventions the releases use.
+Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+CAMERA_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])  # x right, y down, z ahead
+CAMERA_UP = np.array([0.0, -1.0, 0.0])  # a level y-down camera's up, in camera coordinates
+
+
+# ---------------------------------------------------------------------------------------------
+# Selection: --subjects / --sequences / --every
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Which subjects and sequences to render (shell patterns, e.g. ``Sub0[1-3]``), every k-th frame."""
+
+    subjects: tuple[str, ...] | None = None
+    sequences: tuple[str, ...] | None = None
+    every: int = 1
+
+    @classmethod
+    def of(cls, subjects: Iterable[str] | str | None = None, sequences: Iterable[str] | str | None = None, every: int = 1) -> Selection:
+        """A selection from CLI-style values (a comma-separated string or a list of patterns)."""
+        return cls(_patterns(subjects), _patterns(sequences), int(every))
+
+    def __post_init__(self) -> None:
+        if self.every < 1:
+            raise UserError(f"--every must be a positive whole number of frames, got {self.every}")
+
+    def keeps(self, subject: str, sequence: str) -> bool:
+        return _matches(self.subjects, subject) and _matches(self.sequences, sequence)
+
+    def frame_rows(self, n_frames: int) -> np.ndarray:
+        """Rows of a sequence of ``n_frames`` that are rendered (0, every, 2 every, ...)."""
+        return np.arange(0, n_frames, self.every)
+
+    def count(self, n_frames: int) -> int:
+        return (n_frames + self.every - 1) // self.every
+
+    def apply(self, dataset: str, items: Sequence[tuple[str, str, Any]]) -> list[Any]:
+        """The payloads of ``(subject, sequence, payload)`` items kept, sorted by sequence id.
+
+        A pattern that matches nothing is a :class:`UserError` listing what there is, so a typo
+        never renders an empty dataset silently.
+        """
+        for label, patterns, values in (
+            ("--subjects", self.subjects, sorted({s for s, _, _ in items})),
+            ("--sequences", self.sequences, sorted({q for _, q, _ in items})),
+        ):
+            for pattern in patterns or ():
+                if not any(fnmatch.fnmatchcase(v, pattern) for v in values):
+                    shown = ", ".join(values[:12]) + (" ..." if len(values) > 12 else "")
+                    raise UserError(f"{dataset}: {label} {pattern!r} matches nothing; there are: {shown or 'none'}")
+        kept = [(q, p) for s, q, p in items if self.keeps(s, q)]
+        return [p for _, p in sorted(kept, key=lambda item: item[0])]
+
+
+def _patterns(value: Iterable[str] | str | None) -> tuple[str, ...] | None:
+    if value is None:
+        return None
+    parts = value.split(",") if isinstance(value, str) else list(value)
+    out = tuple(p.strip() for p in parts if p and p.strip())
+    return out or None
+
+
+def _matches(patterns: tuple[str, ...] | None, value: str) -> bool:
+    return patterns is None or any(fnmatch.fnmatchcase(value, p) for p in patterns)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rigid transforms
+
+
+def rigid(rotation: np.ndarray | None = None, translation: np.ndarray | Sequence[float] | None = None) -> np.ndarray:
+    """4x4 transform(s) from rotations (..., 3, 3) and translations (..., 3), broadcast together."""
+    rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
+    trans = np.zeros(3) if translation is None else np.asarray(translation, dtype=np.float64)
+    batch = np.broadcast_shapes(rot.shape[:-2], trans.shape[:-1])
+    out = np.zeros(batch + (4, 4))
+    out[..., :3, :3] = rot
+    out[..., :3, 3] = trans
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def rotation_to_z(up: np.ndarray, forward_hint: np.ndarray = np.array([1.0, 0.0, 0.0])) -> np.ndarray:
+    """A rotation whose third row is ``up`` (so it maps ``up`` to +z) and first row the part of
+    ``forward_hint`` orthogonal to it (the world x axis keeps the native x direction)."""
+    z = np.asarray(up, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    hint = np.asarray(forward_hint, dtype=np.float64)
+    x = hint - np.dot(hint, z) * z
+    if np.linalg.norm(x) < 1e-6:
+        hint = np.roll(hint, 1)
+        x = hint - np.dot(hint, z) * z
+    x = x / np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z])
+
+
+# ---------------------------------------------------------------------------------------------
+# The ground
+
+
+@dataclass(frozen=True, eq=False)
+class Ground:
+    """The ground plane in native coordinates: points p with ``up . p = height``."""
+
+    up: np.ndarray
+    height: float
+    fitted_tilt: bool = False  # True when ``up`` came from a plane fit rather than the prior
+
+    def to_world(self, forward_hint: np.ndarray = np.array([1.0, 0.0, 0.0])) -> np.ndarray:
+        """The native-to-world 4x4 that puts this plane at z = 0 with ``up`` along +z."""
+        rot = rotation_to_z(self.up, forward_hint)
+        return rigid(rot, -self.height * rot @ self.up)
+
+
+def fit_ground(
+    points: np.ndarray,
+    up_prior: np.ndarray,
+    inlier: float = 0.03,
+    max_tilt_deg: float = 25.0,
+    min_spread: float = 0.3,
+) -> Ground:
+    """The ground under a sequence from its support points (native coordinates, (N, 3)).
+
+    ``points`` are the lowest body points of the sequence's frames (the lowest vertex of each
+    foot per frame): most rest on the ground; raised feet, jumps and sitting give outliers above
+    it, noise a few below. Heights along ``up_prior`` are fitted by a plane
+    ``h = c + s . x`` over the points' in-plane coordinates x, trimming points above the fit with
+    a shrinking band (0.25 m down to ``inlier``), so the fit settles on the lower envelope. A slope
+    is fitted only along in-plane directions where the points spread at least ``min_spread``
+    metres (two standard deviations): a person standing on one spot does not fix a tilt, and the
+    prior is kept there. A normal more than ``max_tilt_deg`` from the prior falls back to it.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) == 0:
+        raise ValueError("no support points to fit a ground to")
+    prior = np.asarray(up_prior, dtype=np.float64)
+    prior = prior / np.linalg.norm(prior)
+    basis = rotation_to_z(prior)[:2]  # two in-plane axes
+    flat = (pts - pts.mean(axis=0)) @ basis.T
+    variance, axes = np.linalg.eigh(np.cov(flat.T) if len(pts) > 2 else np.zeros((2, 2)))
+    active = axes[:, 2.0 * np.sqrt(np.maximum(variance, 0.0)) >= min_spread]  # (2, k) well-spread directions
+    x = flat @ active
+    heights = pts @ prior
+    keep = np.ones(len(pts), dtype=bool)
+    coef = np.zeros(1 + active.shape[1])
+    design = np.concatenate([np.ones((len(pts), 1)), x], axis=1)
+    for band in (np.inf, 0.25, 0.12, 0.06, inlier, inlier):
+        if keep.sum() <= design.shape[1]:
+            break
+        coef = np.linalg.lstsq(design[keep], heights[keep], rcond=None)[0]
+        residual = heights - design @ coef
+        if np.isinf(band):
+            band = max(0.25, float(np.percentile(residual, 50)) + 0.25)
+        keep = residual < band
+        if band == inlier:
+            low = np.percentile(residual[keep], 5) if keep.any() else 0.0
+            keep &= residual > low - inlier
+    slope = active @ coef[1:]  # height change per metre along the in-plane axes
+    normal = prior - basis.T @ slope
+    normal = normal / np.linalg.norm(normal)
+    tilt = np.degrees(np.arccos(np.clip(normal @ prior, -1.0, 1.0)))
+    if tilt > max_tilt_deg:
+        normal, keep = prior, heights <= np.percentile(heights, 10) + inlier
+    on_ground = pts[keep] if keep.any() else pts
+    return Ground(up=normal, height=float(np.median(on_ground @ normal)), fitted_tilt=bool(active.shape[1]) and tilt <= max_tilt_deg)
+
+
+def body_up(global_orient: np.ndarray) -> np.ndarray:
+    """The sequence's mean "up" of the body root (rest-frame +y rotated by the root), unit (3,).
+
+    SMPL-family rest poses stand along +y, so for a person mostly upright (standing, walking or
+    sitting) this points away from the ground; used where a release does not say which way is up.
+    """
+    from hoilgen.body.pose import axis_angle_to_matrix
+
+    rot = axis_angle_to_matrix(np.asarray(global_orient, dtype=np.float64).reshape(-1, 3))
+    mean = rot[:, :, 1].mean(axis=0)
+    norm = np.linalg.norm(mean)
+    if norm < 1e-6:
+        raise UserError("cannot tell which way is up: the body's orientation averages out over the sequence")
+    return mean / norm
+
+
+# ---------------------------------------------------------------------------------------------
+# Resampling motion in time
+
+
+def resample_motion(pose: np.ndarray, transl: np.ndarray, source_fps: float, target_fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A motion (poses (T, 3J) axis-angle, translations (T, 3)) resampled to ``target_fps``.
+
+    Rotations are interpolated by spherical linear interpolation of unit quaternions per joint
+    (the shorter arc), translations linearly. Returns (poses, translations, source-time rows as
+    float positions) for output times 0, 1/target_fps, ... up to the last source frame.
+    """
+    from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_quaternion, quaternion_to_axis_angle
+
+    if source_fps <= 0 or target_fps <= 0:
+        raise UserError(f"frame rates must be positive (source {source_fps}, target {target_fps})")
+    pose = np.asarray(pose, dtype=np.float64)
+    transl = np.asarray(transl, dtype=np.float64)
+    n = len(pose)
+    duration = (n - 1) / source_fps
+    times = np.arange(0.0, duration + 1e-9, 1.0 / target_fps)
+    rows = np.minimum(times * source_fps, n - 1)
+    lo = np.minimum(np.floor(rows).astype(np.int64), max(n - 2, 0))
+    hi = np.minimum(lo + 1, n - 1)
+    frac = (rows - lo)[:, None]
+    quat = matrix_to_quaternion(axis_angle_to_matrix(pose.reshape(n, -1, 3)))
+    q0, q1 = quat[lo], quat[hi]
+    q1 = np.where((q0 * q1).sum(axis=-1, keepdims=True) < 0, -q1, q1)
+    cos = np.clip((q0 * q1).sum(axis=-1, keepdims=True), -1.0, 1.0)
+    angle = np.arccos(cos)
+    sin = np.sin(angle)
+    small = sin < 1e-6
+    f = np.broadcast_to(frac[:, None, :], angle.shape)
+    w0 = np.where(small, 1.0 - f, np.sin((1.0 - f) * angle) / np.where(small, 1.0, sin))
+    w1 = np.where(small, f, np.sin(f * angle) / np.where(small, 1.0, sin))
+    q = w0 * q0 + w1 * q1
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    out_pose = quaternion_to_axis_angle(q).reshape(len(times), -1)
+    out_transl = transl[lo] * (1.0 - frac) + transl[hi] * frac
+    return out_pose, out_transl, rows
+
+
+# ---------------------------------------------------------------------------------------------
+# What a release says about its native frame
+
+
+@dataclass(frozen=True, eq=False)
+class NativeFrame:
+    """A release's native frame: a fixed native-to-world transform where the release fixes the
+    ground, else the prior "up" that starts the per-sequence ground estimate (None: the body's)."""
+
+    to_world: np.ndarray | None = None
+    up: np.ndarray | None = None
+
+    @property
+    def ground_known(self) -> bool:
+        return self.to_world is not None
+
+
+Z_UP_GROUND = NativeFrame(to_world=np.eye(4))  # OMOMO, AMASS
+Y_UP_GROUND = NativeFrame(to_world=Y_UP_TO_Z_UP)  # HODome
+Y_DOWN_CAMERA = NativeFrame(up=CAMERA_UP)  # BEHAVE (Kinect k1), InterCap (camera 1)
+UP_FROM_BODY = NativeFrame()  # CHAIRS
+
+
+# ---------------------------------------------------------------------------------------------
+# One sequence as released
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """One sequence's parameters as released (native frame), as arrays over its T frames.
+
+    ``pose`` is the family's absolute full axis-angle pose (hand PCA and hand means resolved).
+    ``object_pose`` maps the template into the native frame (NaN rows: no fit in that frame);
+    ``part_poses`` (T, K, 4, 4) move an articulated template's parts first. ``rest_pelvis`` is
+    where the release says the pelvis sits relative to ``transl`` at zero pose (OMOMO stores it);
+    it lets the open body follow the root without the family's model file.
+    """
+
+    subject: str
+    family: str
+    gender: str
+    pose: np.ndarray
+    betas: np.ndarray
+    transl: np.ndarray
+    times: np.ndarray
+    rows: np.ndarray
+    expression: np.ndarray | None = None
+    object: str | None = None
+    object_pose: np.ndarray | None = None
+    part_poses: np.ndarray | None = None
+    rest_pelvis: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.pose)
+        for name in ("betas", "transl", "times", "rows"):
+            if len(getattr(self, name)) != n:
+                raise UserError(f"sequence of subject {self.subject}: {name} has {len(getattr(self, name))} frames, pose {n}")
+        if self.object_pose is not None and len(self.object_pose) != n:
+            raise UserError(f"sequence of subject {self.subject}: {len(self.object_pose)} object poses for {n} body frames")
+
+    def __len__(self) -> int:
+        return len(self.pose)
+
+
+# Where SMPL-family rest pelvises sit relative to the model origin at the mean shape (metres, the
+# model's y-up rest frame), to a centimetre or two. Used only to retarget onto the open body when
+# a release does not store the pelvis offset and no model file of the family is at hand.
+NOMINAL_REST_PELVIS = {"smpl": (0.0, -0.22, 0.03), "smplh": (0.0, -0.22, 0.03), "smplx": (0.0, -0.35, 0.01)}
+FOOT_PARTS = ((7, 10), (8, 11))  # SMPL parts of the left and right ankle + foot
+MAX_SUPPORT_FRAMES = 240  # frames posed to find a sequence's ground
+
+
+class RenderBody:
+    """The body a reader's frames are rendered with: the user's SMPL-family files or the open body.
+
+    ``body_model`` is ``"open"`` or the ``--body-model`` path. For the user's files every gender the
+    selected sequences need is loaded at construction, so a missing file is one ``UserError``
+    naming it before anything renders. For the open body, motions are retargeted
+    (:meth:`retarget`): the family's pose mapped onto SMPL's 24 joints, a shape drawn per subject
+    from the open body's shape space with a seed from the subject id, and the translation chosen so
+    the pelvis follows the release's root trajectory.
+    """
+
+    def __init__(self, body_model: str | os.PathLike[str], family: str, genders: Iterable[str], dataset: str, seed: int = 0) -> None:
+        from hoilgen.body import load_body_model
+
+        self.dataset = dataset
+        self.family = family
+        self.seed = int(seed)
+        self.is_open = str(body_model) == "open"
+        self._models = {}
+        if self.is_open:
+            self._open = load_body_model("open")
+        else:
+            for gender in sorted(set(genders)):
+                self._models[gender] = load_body_model(body_model, gender=gender, family=family)
+
+    @property
+    def kind(self) -> str:
+        """``BodyState.model`` of the frames: ``"open"`` or ``"user"``."""
+        return "open" if self.is_open else "user"
+
+    def model(self, gender: str) -> Any:
+        """The model that renders a ``gender`` frame (the open body has one for all)."""
+        if self.is_open:
+            return self._open
+        if gender not in self._models:
+            raise UserError(f"{self.dataset}: no {gender} {self.family} model was loaded for this sequence")
+        return self._models[gender]
+
+    def absolute_pose(self, gender: str, pose: np.ndarray, left_pca: np.ndarray | None = None, right_pca: np.ndarray | None = None, flat_hand_mean: bool = True) -> np.ndarray:
+        """The absolute full pose with MANO PCA hands and the file's hand mean resolved.
+
+        The open body has no fingers: there the hands stay as given (zero for PCA hands), since
+        retargeting keeps only the 22 body joints.
+        """
+        pose = np.asarray(pose, dtype=np.float64)
+        if self.is_open:
+            return pose
+        return self._models[gender].absolute_pose(pose, left_hand_pca=left_pca, right_hand_pca=right_pca, flat_hand_mean=flat_hand_mean)
+
+    def open_betas(self, subject: str) -> np.ndarray:
+        """The open body's shape for ``subject``: the same for every sequence of that subject."""
+        from hoilgen.body.shapes import sample_betas
+        from hoilgen.seeding import rng
+
+        return np.asarray(sample_betas(rng(self.seed, self.dataset, subject, stream="open-body-shape")), dtype=np.float64).reshape(-1)
+
+    def retarget(self, motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pose (T, 72), betas (T, B), transl (T, 3)) of the open body following ``motion``."""
+        from hoilgen.body.pose import to_smpl_pose
+
+        pose72 = to_smpl_pose(motion.pose, motion.family).astype(np.float64)
+        betas = self.open_betas(motion.subject)
+        open_pelvis = self._open.rest_joints(betas[None, : self._open.num_betas])[0, 0]
+        release_pelvis = NOMINAL_REST_PELVIS[motion.family] if motion.rest_pelvis is None else motion.rest_pelvis
+        transl = motion.transl + (np.asarray(release_pelvis, dtype=np.float64) - open_pelvis)
+        return pose72, np.repeat(betas[None], len(motion), axis=0), transl
+
+
+@dataclass(frozen=True, eq=False)
+class _Posable:
+    """The parameters that are rendered (the release's, or the open body's after retargeting)."""
+
+    family: str
+    pose: np.ndarray
+    betas: np.ndarray
+    transl: np.ndarray
+    expression: np.ndarray | None
+
+
+def support_points(model: Any, body: _Posable, up: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The lowest vertex of each foot (along ``up``) in each frame of ``rows``, (2 len(rows), 3).
+
+    Feet are the SMPL ankle and foot parts of the model's vertices; a model without them (a
+    degenerate test mesh) gives the lowest vertex of the whole body instead.
+    """
+    groups = [np.isin(model.vertex_parts, parts) for parts in FOOT_PARTS]
+    if not all(g.any() for g in groups):
+        groups = [np.ones(model.num_vertices, dtype=bool)]
+    expression = None
+    if body.expression is not None and model.num_expression:
+        expression = body.expression[rows, : model.num_expression]
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = model.forward(body.pose[rows], body.betas[rows, : model.num_betas], body.transl[rows], expression=expression)
+    points = []
+    for group in groups:
+        feet = out.vertices[:, group]
+        lowest = np.argmin(feet @ up, axis=1)
+        points.append(feet[np.arange(len(rows)), lowest])
+    return np.concatenate(points)
+
+
+def _support_rows(n: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, min(n, MAX_SUPPORT_FRAMES)).round().astype(np.int64))
+
+
+def _place(motion: Motion, body: RenderBody, native: NativeFrame, posable: _Posable) -> tuple[np.ndarray, np.ndarray]:
+    """(to_world, translations) of a sequence: the world placement and the (possibly shifted) transl.
+
+    A fixed native frame keeps the release's translations, except that the open body (other limb
+    lengths) is shifted along the native up so its feet rest on the ground again. Otherwise the
+    ground is fitted to the rendered body's support points, twice (the second time with the
+    lowest points taken along the first fit's up).
+    """
+    model = body.model(motion.gender)
+    rows = _support_rows(len(motion))
+    if native.ground_known:
+        to_world = np.asarray(native.to_world, dtype=np.float64)
+        if not body.is_open:
+            return to_world, posable.transl
+        up = to_world[2, :3]
+        heights = support_points(model, posable, up, rows) @ up + to_world[2, 3]
+        ground = fit_ground(np.outer(heights, [0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]), max_tilt_deg=0.0)
+        return to_world, posable.transl - ground.height * up
+    up = _prior_up(native, motion.pose[:, :3])
+    ground = fit_ground(support_points(model, posable, up, rows), up)
+    ground = fit_ground(support_points(model, posable, ground.up, rows), ground.up)
+    return ground.to_world(), posable.transl
+
+
+def _prior_up(native: NativeFrame, global_orient: np.ndarray, agree_deg: float = 30.0) -> np.ndarray:
+    """Where the ground fit starts: the body's mean upright direction, unless the release's known
+    up (a camera's -y) disagrees with it by more than ``agree_deg`` (then the release's)."""
+    if native.up is None:
+        return body_up(global_orient)
+    known = np.asarray(native.up, dtype=np.float64)
+    known = known / np.linalg.norm(known)
+    try:
+        upright = body_up(global_orient)
+    except UserError:
+        return known
+    return upright if np.degrees(np.arccos(np.clip(upright @ known, -1.0, 1.0))) < agree_deg else known
+
+
+def sequence_frames(dataset: str, sequence: str, motion: Motion, body: RenderBody, native: NativeFrame, every: int = 1) -> Iterator[Frame]:
+    """The frames of one sequence (every ``every``-th), rendered by ``body``, placed in the world."""
+    if body.is_open:
+        pose, betas, transl = body.retarget(motion)
+        posable = _Posable("smpl", pose, betas, transl, None)
+    else:
+        posable = _Posable(motion.family, motion.pose, motion.betas, motion.transl, motion.expression)
+    to_world, transl = _place(motion, body, native, posable)
+    for row in range(0, len(motion), every):
+        obj = None
+        if motion.object is not None and motion.object_pose is not None and np.isfinite(motion.object_pose[row]).all():
+            parts = None if motion.part_poses is None else motion.part_poses[row]
+            obj = ObjectState(template=motion.object, pose=motion.object_pose[row], part_poses=parts)
+        state = BodyState(
+            family=posable.family,
+            gender=motion.gender,
+            betas=posable.betas[row],
+            pose=posable.pose[row],
+            transl=transl[row],
+            subject=motion.subject,
+            expression=None if posable.expression is None else posable.expression[row],
+            model=body.kind,
+        )
+        yield Frame(
+            dataset=dataset,
+            sequence=sequence,
+            frame_index=int(motion.rows[row]),
+            timestamp=float(motion.times[row]),
+            body=state,
+            object=obj,
+            to_world=to_world,
+        )

@@ -1,0 +1,145 @@
+"""Reading a dataset release's files safely: JSON, pickles, ``.npy`` / ``.npz`` arrays, folders.
+
+Every pickle (a release's ``.pkl`` files, object arrays inside ``.npy`` / ``.npz``) goes through
+the project's restricted unpickler (:mod:`hoilgen.body.unpickle`: numpy, scipy sparse, chumpy
+only); joblib files through :mod:`hoilgen.sources.joblib_pickle`. Array files are parsed from
+their headers, so shapes can be known without loading the data. Every problem is one
+:class:`UserError` naming the file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoilgen.errors import UserError
+
+
+def require_dir(path: Path, what: str) -> Path:
+    if not path.is_dir():
+        raise UserError(f"{what} not found: expected a directory at {path}")
+    return path
+
+
+def require_file(path: Path, what: str) -> Path:
+    if not path.is_file():
+        raise UserError(f"{what} not found: expected a file at {path}")
+    return path
+
+
+def read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"cannot read {path}: {exc}") from None
+
+
+def load_pickle(path: Path) -> Any:
+    """A release's pickle through the restricted unpickler; a joblib-written one through ours."""
+    from hoilgen.body.unpickle import restricted_load
+    from hoilgen.sources import joblib_pickle
+
+    require_file(path, "pickle file")
+    try:
+        with open(path, "rb") as f:
+            return restricted_load(f, str(path))
+    except UserError as exc:
+        if "joblib" not in str(exc):
+            raise
+    except OSError as exc:
+        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return joblib_pickle.materialise(joblib_pickle.load(path))
+
+
+def _npy_header(stream: Any) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """(shape, fortran_order, dtype) of the ``.npy`` at the stream's position."""
+    version = np.lib.format.read_magic(stream)
+    if version == (1, 0):
+        return np.lib.format.read_array_header_1_0(stream)
+    return np.lib.format.read_array_header_2_0(stream)
+
+
+def npy_from_stream(stream: io.BufferedIOBase, where: str) -> np.ndarray:
+    """One ``.npy`` array from an open stream; object arrays go through the restricted unpickler."""
+    from hoilgen.body.unpickle import restricted_load
+
+    try:
+        shape, fortran, dtype = _npy_header(stream)
+        if dtype.hasobject:
+            return restricted_load(io.BytesIO(stream.read()), where)
+        count = int(np.prod(shape, dtype=np.int64))
+        data = stream.read(count * dtype.itemsize)
+        if len(data) != count * dtype.itemsize:
+            raise ValueError("array data is truncated")
+        flat = np.frombuffer(data, dtype=dtype, count=count)
+        array = flat.reshape(shape[::-1]).T if fortran else flat.reshape(shape)
+        return array.copy()
+    except UserError:
+        raise
+    except Exception as exc:
+        raise UserError(f"cannot read array {where}: {exc}") from None
+
+
+def load_npy(path: Path) -> np.ndarray:
+    require_file(path, "array file")
+    with open(path, "rb") as f:
+        return npy_from_stream(f, str(path))
+
+
+def load_npz(path: Path, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+    """Arrays of an ``.npz`` (all, or ``keys``), object arrays through the restricted unpickler."""
+    require_file(path, "npz file")
+    try:
+        archive = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise UserError(f"cannot read {path}: not an npz archive ({exc})") from None
+    with archive:
+        names = {n[:-4]: n for n in archive.namelist() if n.endswith(".npy")}
+        wanted = names if keys is None else {k: names[k] for k in keys if k in names}
+        out = {}
+        for key, member in wanted.items():
+            with archive.open(member) as f:
+                out[key] = npy_from_stream(f, f"{path}:{key}")
+        return out
+
+
+def npz_shapes(path: Path) -> dict[str, tuple[int, ...]]:
+    """Shapes of the arrays in an ``.npz`` read from their headers only (no data is loaded)."""
+    require_file(path, "npz file")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            out = {}
+            for name in archive.namelist():
+                if not name.endswith(".npy"):
+                    continue
+                with archive.open(name) as f:
+                    shape, _, _ = _npy_header(f)
+                out[name[:-4]] = tuple(int(s) for s in shape)
+            return out
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise UserError(f"cannot read {path}: {exc}") from None
+
+
+def as_text(value: Any) -> str:
+    """A string stored as str, bytes or a 0-d / 1-element numpy array (e.g. AMASS ``gender``)."""
+    if isinstance(value, np.ndarray):
+        value = value.reshape(-1)[0] if value.size else ""
+    if isinstance(value, (bytes, np.bytes_)):
+        value = value.decode("utf-8", "replace")
+    return str(value).strip()
+
+
+def sorted_dirs(path: Path) -> list[Path]:
+    return sorted((p for p in path.iterdir() if p.is_dir()), key=lambda p: p.name)
+
+
+def relative_id(path: Path, root: Path) -> str:
+    """A path below ``root`` as a '/'-separated id without its suffix."""
+    return os.fspath(path.relative_to(root).with_suffix("")).replace(os.sep, "/")
