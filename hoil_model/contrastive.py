@@ -25,9 +25,9 @@ import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
 
-N_CLASSES = 26
-OBJECT = 24
-BACKGROUND = 25
+from hoilgen.shards import BACKGROUND, CLASSES, OBJECT
+
+N_CLASSES = len(CLASSES)
 
 # Body regions of the 24 SMPL parts (SMPL joint order: 0 pelvis, 1/2 L/R hip (thigh), 3 spine1,
 # 4/5 knee (shin), 6 spine2, 7/8 ankle (foot), 9 spine3, 10/11 foot (toes), 12 neck, 13/14 collar,

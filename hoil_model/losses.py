@@ -19,8 +19,7 @@ from torch import Tensor, nn
 from hoil_model.contrastive import HOICL
 from hoil_model.heatmaps import HeatmapGrid, heatmap_kl_loss, soft_decode
 from hoilgen.errors import UserError
-
-CONTACT_UNDEFINED = 255
+from hoilgen.shards import CONTACT_UNDEFINED
 
 # SMPL kinematic tree: parent of each of the 24 joints (-1 for the pelvis root).
 SMPL_PARENTS = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21)

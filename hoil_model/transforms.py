@@ -24,14 +24,11 @@ from typing import Any
 import numpy as np
 
 from hoilgen.errors import UserError
+from hoilgen.shards import CONTACT_UNDEFINED, KEYPOINT_JOINTS, OBJECT, OBJECT_KEYPOINT
 
 Sample = dict[str, Any]
 
 POINT_KEYS = ("coord", "part", "contact", "intensity")
-OBJECT = 24
-CONTACT_UNDEFINED = 255
-KEYPOINT_JOINTS = (0, 1, 2, 4, 5, 7, 8, 12, 15, 16, 17, 18, 19, 20, 21)
-OBJECT_KEYPOINT = len(KEYPOINT_JOINTS)
 
 # Mirror images of the 24 SMPL parts (left <-> right), then object and background unchanged.
 _SMPL_MIRROR = (0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22)

@@ -1,0 +1,394 @@
+"""Training and evaluation data from hoilgen shards: ``DataConfig``, ``ShardDataset``, the mixture
+sampler and collation into flat point batches (the data ↔ model contract).
+
+Reading: frames are read in blocks of ``block_frames`` consecutive frames (one zarr read per array
+per block) and the dataset keeps the last ``cache_blocks`` blocks. :class:`MixtureSampler`
+shuffles *block visits*, then frames within a buffer of ``buffer_blocks`` visits, so a worker reads
+each block of a visit once, not once per frame.
+
+Mixture ratios: a ratio r for a dataset of F frames means each of its frames is visited r times
+per epoch in expectation: every frame ⌊r⌋ times, plus a seeded random subset (without
+replacement) of round((r - ⌊r⌋)·F) frames once more. The epoch length is therefore fixed:
+Σ_d ⌊r_d⌋·F_d + round((r_d - ⌊r_d⌋)·F_d).
+
+Determinism: the sampler yields :class:`SampleKey` (frame, epoch, position); a sample's
+augmentation comes from ``np.random.default_rng((seed, epoch, position))`` only, so the batches do
+not depend on the number of DataLoader workers (or ranks).
+"""
+
+from __future__ import annotations
+
+import glob as globlib
+import math
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from hoil_model.transforms import AugmentConfig, Sample, augment, center_on, grid_sample
+from hoilgen.errors import UserError
+from hoilgen.shards import Shard, open_shard
+
+FEATURES = ("coord", "intensity")
+_BLOCK_KEYS = ("xyz", "part", "contact", "keypoints", "keypoint_visible", "keypoint_contact", "object_present",
+               "box", "sequence", "frame_index", "offsets")
+
+
+@dataclass
+class DataConfig(AugmentConfig):
+    """The recipe's ``[data]`` section: shards, mixture ratios, features, augmentation, loading.
+
+    ``train`` / ``val``: one entry per dataset of the mixture, each a shard, a folder of shards or
+    a glob; ``ratios`` one per ``train`` entry (empty: all 1). Augmentation fields come from
+    :class:`~hoil_model.transforms.AugmentConfig`.
+    """
+
+    train: tuple[str, ...] = ()
+    ratios: tuple[float, ...] = ()
+    val: tuple[str, ...] = ()
+    features: tuple[str, ...] = ("coord",)
+    grid_size: float = 0.01
+    batch_size: int = 64
+    workers: int = 2
+    block_frames: int = 256
+    buffer_blocks: int = 8
+    cache_blocks: int = 16
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("train", "ratios", "val", "features"):
+            setattr(self, name, tuple(getattr(self, name)))
+        if self.ratios and len(self.ratios) != len(self.train):
+            raise UserError(f"data.ratios has {len(self.ratios)} values for {len(self.train)} data.train entries")
+        if any(not r >= 0 or not math.isfinite(r) for r in self.ratios):
+            raise UserError(f"data.ratios must be finite and ≥ 0, got {list(self.ratios)}")
+        unknown = [f for f in self.features if f not in FEATURES]
+        if unknown or "coord" not in self.features or len(set(self.features)) != len(self.features):
+            raise UserError(f"data.features must list 'coord' and optionally 'intensity' once each, got {list(self.features)}")
+        if not self.grid_size > 0:
+            raise UserError(f"data.grid_size must be > 0, got {self.grid_size}")
+        for name in ("batch_size", "block_frames", "buffer_blocks", "cache_blocks"):
+            if getattr(self, name) < 1:
+                raise UserError(f"data.{name} must be ≥ 1, got {getattr(self, name)}")
+        if self.workers < 0:
+            raise UserError(f"data.workers must be ≥ 0, got {self.workers}")
+
+    @property
+    def train_ratios(self) -> tuple[float, ...]:
+        return self.ratios or (1.0,) * len(self.train)
+
+
+class SampleKey(NamedTuple):
+    """What the sampler hands the dataset: a frame and where it sits in an epoch (seeds augmentation)."""
+
+    frame: int
+    epoch: int
+    position: int
+
+
+def resolve_shards(entry: str | Path) -> list[Path]:
+    """The shards an entry names: a shard folder, a folder holding shards (searched recursively), or a glob."""
+    text = str(entry)
+    candidates = [Path(p) for p in sorted(globlib.glob(text, recursive=True))] if globlib.has_magic(text) else [Path(text)]
+    shards: list[Path] = []
+    for path in candidates:
+        shards.extend(_shards_under(path))
+    if not shards:
+        raise UserError(f"no hoil shards found at {text!r}")
+    return shards
+
+
+def _shards_under(path: Path) -> list[Path]:
+    if (path / "zarr.json").is_file():
+        return [path]
+    if not path.is_dir():
+        return []
+    found: list[Path] = []
+    for child in sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        found.extend(_shards_under(child))
+    return found
+
+
+@dataclass(frozen=True)
+class BlockTable:
+    """Blocks of consecutive frames: first global frame (B,), length (B,), mixture dataset (B,)."""
+
+    first: np.ndarray
+    length: np.ndarray
+    dataset: np.ndarray
+
+
+class ShardDataset(Dataset):
+    """Frames of many shards, each shard belonging to one dataset of a mixture.
+
+    ``dataset[i]`` (global frame ``i``) gives the evaluation view (centring + deterministic grid
+    sampling) unless ``train``; ``dataset[SampleKey(...)]`` gives the training view seeded by the
+    key. Zarr is opened lazily per process and never pickled, so the dataset is safe in workers.
+    """
+
+    def __init__(self, groups: Sequence[Sequence[str | Path]], config: DataConfig, train: bool) -> None:
+        self.config, self.train = config, train
+        self.paths: list[Path] = []
+        shard_group, counts, seq_maps = [], [], []
+        self.sequence_names: list[str] = []
+        seq_index: dict[tuple[str, str], int] = {}
+        for g, paths in enumerate(groups):
+            for path in paths:
+                shard = open_shard(path)
+                if "intensity" in config.features and "intensity" not in shard.point_keys:
+                    raise UserError(f"{shard.path}: data.features asks for intensity, but the shard has none")
+                names = [str(s) for s in shard.attrs["sequences"]]
+                keys = [(str(shard.attrs["dataset"]), name) for name in names]
+                for key in keys:
+                    if key not in seq_index:
+                        seq_index[key] = len(self.sequence_names)
+                        self.sequence_names.append(f"{key[0]}/{key[1]}")
+                seq_maps.append(np.array([seq_index[k] for k in keys], dtype=np.int64))
+                self.paths.append(Path(path))
+                shard_group.append(g)
+                counts.append(shard.n_frames)
+        self.n_datasets = len(groups)
+        self.shard_group = np.asarray(shard_group, dtype=np.int64)
+        self.shard_start = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
+        self._sequence_maps = seq_maps
+        self._shards: dict[int, Shard] = {}
+        self._cache: OrderedDict[tuple[int, int], dict[str, np.ndarray]] = OrderedDict()
+        self.block_reads = 0
+
+    @classmethod
+    def from_entries(cls, entries: Sequence[str | Path], config: DataConfig, train: bool) -> ShardDataset:
+        """One mixture dataset per entry (shard, folder of shards or glob)."""
+        if not entries:
+            raise UserError("no shards given (data.train / data.val is empty)")
+        return cls([resolve_shards(e) for e in entries], config, train)
+
+    def __len__(self) -> int:
+        return int(self.shard_start[-1])
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_shards"], state["_cache"] = {}, OrderedDict()
+        return state
+
+    def frame_datasets(self) -> np.ndarray:
+        """Mixture dataset of every global frame (F,)."""
+        return np.repeat(self.shard_group, np.diff(self.shard_start))
+
+    def block_table(self) -> BlockTable:
+        """The reading blocks: ``block_frames`` consecutive frames of one shard (the last one shorter)."""
+        bf = self.config.block_frames
+        firsts, lengths, groups = [], [], []
+        for s in range(len(self.paths)):
+            n = int(self.shard_start[s + 1] - self.shard_start[s])
+            starts = np.arange(0, n, bf, dtype=np.int64)
+            firsts.append(self.shard_start[s] + starts)
+            lengths.append(np.minimum(bf, n - starts))
+            groups.append(np.full(len(starts), self.shard_group[s]))
+        cat = lambda xs: np.concatenate(xs) if xs else np.zeros(0, np.int64)  # noqa: E731
+        return BlockTable(cat(firsts), cat(lengths), cat(groups))
+
+    def _locate(self, frame: int) -> tuple[int, int]:
+        if not 0 <= frame < len(self):
+            raise IndexError(f"frame {frame} is not in this dataset ({len(self)} frames)")
+        s = int(np.searchsorted(self.shard_start, frame, side="right") - 1)
+        return s, frame - int(self.shard_start[s])
+
+    def _block(self, s: int, b: int) -> dict[str, np.ndarray]:
+        key = (s, b)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        shard = self._shards.get(s)
+        if shard is None:
+            shard = self._shards[s] = open_shard(self.paths[s])
+        start = b * self.config.block_frames
+        raw = shard.frames(start, min(start + self.config.block_frames, shard.n_frames))
+        block = {k: raw[k] for k in _BLOCK_KEYS}
+        if "intensity" in self.config.features:
+            block["intensity"] = raw["intensity"]
+        self.block_reads += 1
+        self._cache[key] = block
+        while len(self._cache) > self.config.cache_blocks:
+            self._cache.popitem(last=False)
+        return block
+
+    def raw_sample(self, frame: int) -> Sample:
+        """Frame ``frame`` as stored (sensor frame), in the sample layout of :mod:`hoil_model.transforms`."""
+        s, local = self._locate(int(frame))
+        block = self._block(s, local // self.config.block_frames)
+        i = local % self.config.block_frames
+        lo, hi = int(block["offsets"][i]), int(block["offsets"][i + 1])
+        sample: Sample = {
+            "coord": block["xyz"][lo:hi],
+            "part": block["part"][lo:hi].astype(np.int64),
+            "contact": block["contact"][lo:hi].astype(np.int64),
+            "keypoints": block["keypoints"][i],
+            "keypoint_visible": block["keypoint_visible"][i].copy(),
+            "keypoint_contact": block["keypoint_contact"][i].astype(np.float32),
+            "object_present": bool(block["object_present"][i]),
+            "center": np.zeros(3, np.float32),
+            "box": block["box"][i],
+            "sequence": int(self._sequence_maps[s][block["sequence"][i]]),
+            "frame_index": int(block["frame_index"][i]),
+            "dataset": int(self.shard_group[s]),
+        }
+        if "intensity" in block:
+            sample["intensity"] = block["intensity"][lo:hi]
+        return sample
+
+    def __getitem__(self, index: int | SampleKey) -> Sample:
+        if isinstance(index, tuple):
+            frame, seed_words = int(index[0]), (self.config.seed, int(index[1]), int(index[2]))
+        else:
+            frame, seed_words = int(index), (self.config.seed, -1, int(index))
+        sample = self.raw_sample(frame)
+        sample = center_on(sample, sample["box"][:3])
+        if self.train:
+            rng = np.random.default_rng([w & 0xFFFFFFFFFFFFFFFF for w in seed_words])
+            sample = grid_sample(augment(sample, self.config, rng), self.config.grid_size, rng)
+        else:
+            sample = grid_sample(sample, self.config.grid_size)
+        sample["keypoints"] = np.where(sample["keypoint_visible"][:, None], sample["keypoints"], 0.0).astype(np.float32)
+        features = [sample["coord"]]
+        if "intensity" in self.config.features:
+            features.append(sample["intensity"][:, None])
+        sample["feat"] = np.concatenate(features, axis=1).astype(np.float32)
+        return sample
+
+
+def epoch_order(blocks: BlockTable, frame_dataset: np.ndarray, ratios: Sequence[float], seed: int, epoch: int,
+                buffer_blocks: int) -> np.ndarray:
+    """The global frames of one shuffled epoch (see the module docstring for the ratio rule).
+
+    Block visits (a whole block ⌊r⌋ times, plus one partial visit per block holding the extra
+    frames) are shuffled, grouped ``buffer_blocks`` at a time, and frames shuffled within a group.
+    """
+    rng = np.random.default_rng([seed & 0xFFFFFFFFFFFFFFFF, epoch])
+    ratios = np.asarray(ratios, dtype=np.float64)
+    whole = np.floor(ratios).astype(np.int64)
+    full_blocks = np.repeat(np.arange(len(blocks.first)), whole[blocks.dataset])
+    extra = []
+    for d, r in enumerate(ratios):
+        frames = np.flatnonzero(frame_dataset == d)
+        k = int(round((r - whole[d]) * len(frames)))
+        if k:
+            extra.append(rng.choice(frames, k, replace=False))
+    chosen = np.sort(np.concatenate(extra)) if extra else np.zeros(0, np.int64)
+    chosen_block = np.searchsorted(blocks.first, chosen, side="right") - 1
+    partial_blocks, partial_start, partial_len = np.unique(chosen_block, return_index=True, return_counts=True)
+
+    n_full = len(full_blocks)
+    visit_len = np.concatenate([blocks.length[full_blocks], partial_len]).astype(np.int64)
+    visits = rng.permutation(len(visit_len))
+    lengths = visit_len[visits]
+    owner = np.repeat(np.arange(len(visits)), lengths)  # rank of each output frame's visit
+    offset = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    visit = visits[owner]
+    is_full = visit < n_full
+    frames = np.empty(len(visit), np.int64)
+    frames[is_full] = blocks.first[full_blocks[visit[is_full]]] + offset[is_full]
+    part = visit[~is_full] - n_full
+    frames[~is_full] = chosen[partial_start[part] + offset[~is_full]]
+    buffer = owner // buffer_blocks
+    return frames[np.lexsort((rng.random(len(frames)), buffer))]
+
+
+class MixtureSampler(Sampler):
+    """Yields :class:`SampleKey`s of one epoch for one rank; call ``set_epoch`` before each epoch.
+
+    Training (``shuffle``): the seeded :func:`epoch_order`, cut into ``world_size`` equal
+    contiguous slices (the remainder of fewer than ``world_size`` frames is dropped). Evaluation:
+    every frame once, in order, contiguous slices per rank (uneven allowed).
+    """
+
+    def __init__(self, dataset: ShardDataset, ratios: Sequence[float] | None = None, *, seed: int = 0,
+                 shuffle: bool = True, buffer_blocks: int = 8, rank: int = 0, world_size: int = 1) -> None:
+        ratios = tuple(ratios) if ratios is not None else (1.0,) * dataset.n_datasets
+        if len(ratios) != dataset.n_datasets:
+            raise UserError(f"{len(ratios)} mixture ratios for {dataset.n_datasets} datasets")
+        if not 0 <= rank < world_size:
+            raise ValueError(f"rank {rank} is not in a world of {world_size}")
+        self.ratios, self.seed, self.shuffle, self.buffer_blocks = ratios, seed, shuffle, buffer_blocks
+        self.rank, self.world_size = rank, world_size
+        self.epoch = 0
+        self._blocks = dataset.block_table()
+        self._frame_dataset = dataset.frame_datasets()
+        frames_per = np.bincount(self._frame_dataset, minlength=dataset.n_datasets)
+        whole = np.floor(ratios)
+        self.epoch_frames = int(sum(w * f + round((r - w) * f) for r, w, f in zip(ratios, whole, frames_per)))
+        if not shuffle:
+            self.epoch_frames = len(self._frame_dataset)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def _bounds(self) -> tuple[int, int]:
+        if self.shuffle:
+            per = self.epoch_frames // self.world_size
+            return self.rank * per, (self.rank + 1) * per
+        edges = np.linspace(0, self.epoch_frames, self.world_size + 1).round().astype(int)
+        return int(edges[self.rank]), int(edges[self.rank + 1])
+
+    def __len__(self) -> int:
+        start, stop = self._bounds()
+        return stop - start
+
+    def __iter__(self) -> Iterator[SampleKey]:
+        start, stop = self._bounds()
+        if self.shuffle:
+            order = epoch_order(self._blocks, self._frame_dataset, self.ratios, self.seed, self.epoch, self.buffer_blocks)
+        else:
+            order = np.arange(self.epoch_frames)
+        for position in range(start, stop):
+            yield SampleKey(int(order[position]), self.epoch, position)
+
+
+def collate(samples: Sequence[Sample]) -> dict[str, torch.Tensor]:
+    """Flat point batch per the data ↔ model contract (``coord``, ``grid_coord``, ``feat``, ``offset`` …)."""
+    counts = np.array([len(s["coord"]) for s in samples], dtype=np.int64)
+
+    def cat(key: str, dtype: torch.dtype) -> torch.Tensor:
+        return torch.from_numpy(np.concatenate([s[key] for s in samples])).to(dtype)
+
+    def stack(key: str, dtype: torch.dtype) -> torch.Tensor:
+        return torch.from_numpy(np.stack([np.asarray(s[key]) for s in samples])).to(dtype)
+
+    return {
+        "coord": cat("coord", torch.float32),
+        "grid_coord": cat("grid_coord", torch.int64),
+        "feat": cat("feat", torch.float32),
+        "offset": torch.from_numpy(np.cumsum(counts)),
+        "batch": torch.repeat_interleave(torch.arange(len(samples)), torch.from_numpy(counts)),
+        "part": cat("part", torch.int64),
+        "contact": cat("contact", torch.int64),
+        "keypoints": stack("keypoints", torch.float32),
+        "keypoint_visible": stack("keypoint_visible", torch.bool),
+        "keypoint_contact": stack("keypoint_contact", torch.float32),
+        "object_present": stack("object_present", torch.bool),
+        "center": stack("center", torch.float32),
+        "sequence": stack("sequence", torch.int64),
+        "frame_index": stack("frame_index", torch.int64),
+        "dataset": stack("dataset", torch.int64),
+    }
+
+
+def make_loader(config: DataConfig, train: bool, *, rank: int = 0, world_size: int = 1,
+                epoch: int = 0, pin_memory: bool = False) -> DataLoader:
+    """A DataLoader over ``config.train`` (mixture, shuffled, augmented) or ``config.val`` (in order).
+
+    Its ``sampler`` is a :class:`MixtureSampler`: call ``loader.sampler.set_epoch(e)`` each epoch.
+    """
+    dataset = ShardDataset.from_entries(config.train if train else config.val, config, train)
+    ratios = config.train_ratios if train else None
+    sampler = MixtureSampler(dataset, ratios, seed=config.seed, shuffle=train, buffer_blocks=config.buffer_blocks,
+                             rank=rank, world_size=world_size)
+    sampler.set_epoch(epoch)
+    return DataLoader(dataset, batch_size=config.batch_size, sampler=sampler, num_workers=config.workers,
+                      collate_fn=collate, drop_last=train, persistent_workers=config.workers > 0,
+                      pin_memory=pin_memory)
