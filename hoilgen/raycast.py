@@ -7,8 +7,7 @@ Two backends give the same answers (the same hit faces; distances within float32
   the fast route; the BVH is built inside the first query after the meshes are added.
 - ``"embree"``: ``embreex`` (single-threaded casting). The fallback when ``import open3d`` fails (e.g. the
   system lacks libusb). Embree has no distance query, so :meth:`Scene.closest` runs an exact search in
-  numpy instead: candidate triangles by nearest centroid (a scipy k-d tree), widened until a bound proves
-  no other triangle can be nearer.
+  numpy instead: every triangle whose centroid lies close enough to matter (scipy k-d trees) is measured.
 
 ``build_scene(meshes)`` takes a list of ``(vertices, faces)``; a hit's ``geometry`` is the index of its
 mesh in that list, ``face`` the row of its triangle. Open3D is imported lazily (about 0.7 s), never when
@@ -30,8 +29,7 @@ import numpy as np
 from hoilgen.errors import UserError
 
 BACKENDS = ("open3d", "embree")
-_O3D_INVALID_ID = 4294967295
-_PAIRS_PER_BLOCK = 1 << 22  # point-triangle pairs evaluated at once by the numpy distance search
+_PAIRS_PER_BLOCK = 1 << 20  # point-triangle pairs measured at once by the numpy distance search
 
 
 class InvalidMeshError(ValueError):
@@ -126,6 +124,7 @@ class Open3DScene:
         self._threads = int(threads)
         self.n_geometries = len(meshes)
         self._scene, self._lookup = self._make_scene(range(len(meshes)))
+        self._identity = np.array_equal(self._lookup, np.arange(len(meshes)))
         self._single: dict[int, Any] = {}
 
     def _make_scene(self, indices: Any) -> tuple[Any, np.ndarray]:
@@ -147,12 +146,12 @@ class Open3DScene:
         if rays.shape[0] == 0 or self._lookup.size == 0:
             return _misses(rays.shape[0])
         out = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self._threads)
-        gid = out["geometry_ids"].numpy()
-        miss = gid == _O3D_INVALID_ID
-        geometry = np.where(miss, -1, self._lookup[np.where(miss, 0, gid)]).astype(np.int32)
-        face = np.where(miss, -1, out["primitive_ids"].numpy()).astype(np.int32)
-        t = np.where(miss, np.inf, out["t_hit"].numpy()).astype(np.float32)
-        return Hits(t=t, geometry=geometry, face=face)
+        # Misses carry id 2**32 - 1, which reads as -1 in int32, and t = inf: no copies needed.
+        geometry = out["geometry_ids"].numpy().view(np.int32)
+        if not self._identity:
+            geometry = np.where(geometry < 0, -1, self._lookup[np.maximum(geometry, 0)]).astype(np.int32)
+        face = out["primitive_ids"].numpy().view(np.int32)
+        return Hits(t=out["t_hit"].numpy(), geometry=geometry, face=face)
 
     def closest(self, points: np.ndarray, geometry: int, max_distance: float = math.inf) -> Closest:
         q = _points(points)
@@ -218,10 +217,14 @@ class EmbreeScene:
 
 
 class _TriangleSearch:
-    """Exact nearest-triangle search: the k nearest centroids are candidates; a triangle outside them is at
-    least (k-th centroid distance - largest centroid-to-vertex radius) away, so a point is settled once its
-    best candidate is no farther than that bound (or both exceed ``max_distance``). Unsettled points retry
-    with 4x as many candidates, up to every triangle."""
+    """Exact nearest-triangle search without a BVH.
+
+    The triangles of the 8 nearest centroids give each point an upper bound ``u`` on its distance. A
+    triangle with centroid distance ``d`` and centroid-to-vertex radius ``r`` is at least ``d - r`` away,
+    so only triangles with ``d - r <= u`` can be nearer: they are gathered (k-d tree pair queries within
+    ``u + max r``, points grouped by that radius) and measured exactly. Points farther than
+    ``max_distance`` only look that far.
+    """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         from scipy.spatial import cKDTree
@@ -229,41 +232,49 @@ class _TriangleSearch:
         tri = vertices.astype(np.float64)[faces]
         self._a, self._b, self._c = tri[:, 0], tri[:, 1], tri[:, 2]
         centroids = tri.mean(axis=1)
-        self._radius = float(np.sqrt(((tri - centroids[:, None, :]) ** 2).sum(-1)).max())
+        self._radii = np.sqrt(((tri - centroids[:, None, :]) ** 2).sum(-1)).max(axis=1)
+        self._radius = float(self._radii.max())
         self._tree = cKDTree(centroids)
         self._n = len(faces)
 
     def nearest(self, q: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        distance = np.full(len(q), np.inf)
-        face = np.full(len(q), -1, np.int64)
-        point = np.full((len(q), 3), np.nan)
-        todo = np.arange(len(q))
-        k = min(16, self._n)
-        while todo.size:
-            block = max(1, _PAIRS_PER_BLOCK // k)
-            unsettled = []
-            for start in range(0, todo.size, block):
-                rows = todo[start:start + block]
-                centroid_d, cand = self._tree.query(q[rows], k=k)
-                centroid_d, cand = centroid_d.reshape(len(rows), k), cand.reshape(len(rows), k)
-                p = np.repeat(q[rows], k, axis=0)
-                flat = cand.reshape(-1)
-                cp = closest_point_on_triangles(p, self._a[flat], self._b[flat], self._c[flat])
-                d2 = ((cp - p) ** 2).sum(axis=1).reshape(len(rows), k)
-                j = np.argmin(d2, axis=1)
-                best = np.sqrt(d2[np.arange(len(rows)), j])
-                if k == self._n:
-                    settled = np.ones(len(rows), bool)
-                else:
-                    bound = centroid_d[:, -1] - self._radius
-                    settled = (best <= bound) | (np.minimum(best, bound) > max_distance)
-                s = rows[settled]
-                distance[s] = best[settled]
-                face[s] = cand[np.arange(len(rows)), j][settled]
-                point[s] = cp.reshape(len(rows), k, 3)[np.arange(len(rows)), j][settled]
-                unsettled.append(rows[~settled])
-            todo = np.concatenate(unsettled)
-            k = min(4 * k, self._n)
+        from scipy.spatial import cKDTree
+
+        k = min(8, self._n)
+        cand = self._tree.query(q, k=k)[1].reshape(len(q), k)
+        point_index = np.repeat(np.arange(len(q)), k)
+        distance, face, point = self._best(q, point_index, cand.reshape(-1), len(q))
+        reach = np.minimum(distance, max_distance) + self._radius
+        # Group points by reach (factors of 1.5) so each pair query uses a radius close to theirs.
+        group = np.floor(np.log(reach / reach.min()) / np.log(1.5)).astype(np.int64)
+        pairs_i, pairs_j = [], []
+        for g in np.unique(group):
+            rows = np.flatnonzero(group == g)
+            found = cKDTree(q[rows]).sparse_distance_matrix(self._tree, float(reach[rows].max()),
+                                                            output_type="ndarray")
+            # A triangle is at least (centroid distance - its own radius) away: skip those beyond the bound.
+            keep = found["v"] - self._radii[found["j"]] <= reach[rows][found["i"]] - self._radius
+            pairs_i.append(rows[found["i"][keep]])
+            pairs_j.append(found["j"][keep])
+        more = self._best(q, np.concatenate(pairs_i), np.concatenate(pairs_j), len(q))
+        better = more[0] < distance
+        distance[better], face[better], point[better] = more[0][better], more[1][better], more[2][better]
+        return distance, face, point
+
+    def _best(self, q: np.ndarray, rows: np.ndarray, faces: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+        """Per point, the nearest of the (point, face) pairs given: distance, face, closest point."""
+        distance = np.full(n, np.inf)
+        face = np.full(n, -1, np.int64)
+        point = np.full((n, 3), np.nan)
+        for start in range(0, len(rows), _PAIRS_PER_BLOCK):
+            r, f = rows[start:start + _PAIRS_PER_BLOCK], faces[start:start + _PAIRS_PER_BLOCK]
+            cp = closest_point_on_triangles(q[r], self._a[f], self._b[f], self._c[f])
+            d = np.sqrt(((cp - q[r]) ** 2).sum(axis=1))
+            order = np.lexsort((d, r))
+            first = order[np.r_[True, r[order][1:] != r[order][:-1]]]
+            better = d[first] < distance[r[first]]
+            win = first[better]
+            distance[r[win]], face[r[win]], point[r[win]] = d[win], f[win], cp[win]
         return distance, face, point
 
 

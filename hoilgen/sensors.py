@@ -7,8 +7,20 @@ points at azimuth ``phase + k * azimuth_step_deg + azimuth_offsets_deg[b]``. One
 distinct columns, so no direction is cast twice (DAPT's grid casts the ±180° column twice).
 
 Beam patterns are data: presets are TOML files in ``hoilgen/sensor_presets/`` (their tables and sources
-are documented there), and a user's TOML file in the same format loads the same way. ``Sensor.to_dict``
-is stored in every shard so a frame can be re-derived exactly.
+are documented there), and a user's TOML file in the same format loads the same way::
+
+    name = "my-lidar"                 # optional, defaults to the file name
+    rotation_hz = 10.0
+    azimuth_step_deg = 0.2            # or: azimuth_steps = 1800 (columns per turn)
+    min_range = 0.5                   # metres
+    max_range = 100.0
+    elevations_deg = [-15.0, -13.0]   # bottom to top; or: beams = 16 with vfov_deg = [-15, 15]
+    origin_offsets_m = [0.011, 0.010]         # optional, height of each beam's origin
+    azimuth_offsets_deg = [0.0, 0.0]          # optional, counter-clockwise
+    [noise]                                   # optional, see NoiseModel
+    range_sigma_m = 0.015
+
+``Sensor.to_dict`` is stored in every shard so a frame can be re-derived exactly.
 
 A frame casts only the rays whose direction falls in an :class:`AngularWindow` around the scene
 (:func:`angular_window`), never a full sweep. Noise acts along each ray, so a noisy point stays on its
@@ -476,7 +488,7 @@ def angular_window(
     el_lo = math.degrees(math.atan2(z_lo, r_near if z_lo < 0 else r_far))
 
     span = min(span + 2.0 * margin_deg, 360.0)
-    start = -180.0 if span >= 360.0 else start - margin_deg
+    start = -180.0 if span >= 360.0 else float(np.mod(start - margin_deg + 180.0, 360.0) - 180.0)
     return AngularWindow(
         azimuth_start_deg=float(start),
         azimuth_span_deg=float(span),

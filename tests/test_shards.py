@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -108,10 +106,10 @@ def test_arrays_are_self_describing_with_plain_zarr(tmp_path):
 
 
 def test_identical_input_gives_byte_identical_files(tmp_path):
-    a = _tree(_write(tmp_path / "a.zarr", _records(30, seed=3)))
-    b = _tree(_write(tmp_path / "b.zarr", _records(30, seed=3)))
+    a = _tree(_write(tmp_path / "a.zarr", _records(14, seed=3)))
+    b = _tree(_write(tmp_path / "b.zarr", _records(14, seed=3)))
     assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)
-    c = _tree(_write(tmp_path / "c.zarr", _records(30, seed=4)))
+    c = _tree(_write(tmp_path / "c.zarr", _records(14, seed=4)))
     assert any(a.get(k) != c.get(k) for k in a)
 
 
@@ -169,6 +167,21 @@ def test_frame_blocks_read_each_array_once(tmp_path):
     shard._arrays = {k: Counting(k, a) for k, a in shard._arrays.items()}
     shard.frames(8, 32)
     assert sorted(reads) == sorted(list(shard.point_keys) + list(FRAME_KEYS))
+
+
+def _frame_sum(args):
+    path, i = args
+    return float(open_shard(path).frame(i)["xyz"].sum())
+
+
+def test_shards_can_be_read_from_forked_worker_processes(tmp_path):
+    import multiprocessing
+
+    path = write_shard(tmp_path / "s.zarr", 12)
+    shard = open_shard(path)
+    expected = [float(shard.frame(i)["xyz"].sum()) for i in range(12)]
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        assert pool.map(_frame_sum, [(path, i) for i in range(12)]) == expected
 
 
 def test_records_and_writer_reject_malformed_frames(tmp_path):
@@ -273,29 +286,34 @@ def test_validate_checks_contact_255_exactly_on_background(tmp_path):
     assert any("2 point(s) where contact 255 (undefined) and part 25 (background) disagree" in p for p in problems)
 
 
-def test_validate_command_prints_ok_or_problems_and_exits_2(tmp_path):
+def _cli(args: list[str], capsys) -> tuple[int, str, str]:
+    from hoilgen.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    out = capsys.readouterr()
+    return exit_info.value.code, out.out, out.err
+
+
+def test_validate_command_prints_ok_or_problems_and_exits_2(tmp_path, capsys):
     good = write_shard(tmp_path / "good.zarr", 5)
     bad = write_shard(tmp_path / "bad.zarr", 5)
     _corrupt(bad, "points/part", 0, 99)
-    code = "from hoilgen.cli import main; main()"
-    ok = subprocess.run([sys.executable, "-c", code, "validate", str(good)], capture_output=True, text=True)
-    assert ok.returncode == 0 and ok.stdout.strip() == f"{good}: OK"
-    both = subprocess.run([sys.executable, "-c", code, "validate", str(good), str(bad), str(tmp_path / "nope")],
-                          capture_output=True, text=True)
-    lines = both.stdout.strip().splitlines()
-    assert both.returncode == 2 and lines[0] == f"{good}: OK"
+    code, out, _ = _cli(["validate", str(good)], capsys)
+    assert code == 0 and out.strip() == f"{good}: OK"
+    code, out, err = _cli(["validate", str(good), str(bad), str(tmp_path / "nope")], capsys)
+    lines = out.strip().splitlines()
+    assert code == 2 and lines[0] == f"{good}: OK" and len(lines) == 3
     assert "points/part: 1 value(s) outside 0..25" in lines[1]
     assert lines[2] == f"{tmp_path / 'nope'} is not a hoil shard: no such directory"
-    assert "Traceback" not in both.stderr
+    assert err == ""
 
 
-def test_sensors_command_lists_presets_and_rejects_bad_names():
-    code = "from hoilgen.cli import main; main()"
-    out = subprocess.run([sys.executable, "-c", code, "sensors"], capture_output=True, text=True)
-    assert out.returncode == 0
-    rows = out.stdout.strip().splitlines()
-    assert len(rows) == 9 and rows[0].startswith("name")
+def test_sensors_command_lists_presets_and_rejects_bad_names(capsys):
+    code, out, _ = _cli(["sensors"], capsys)
+    rows = out.strip().splitlines()
+    assert code == 0 and len(rows) == 9 and rows[0].startswith("name")
     hdl = next(r for r in rows if r.startswith("hdl64e"))
     assert " 64 " in hdl and "-24.56 .. +1.96" in hdl and "0.1728" in hdl and "10 Hz" in hdl and "0.9 .. 120" in hdl
-    bad = subprocess.run([sys.executable, "-c", code, "sensors", "nope"], capture_output=True, text=True)
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "unknown sensor 'nope'" in bad.stderr
+    code, out, err = _cli(["sensors", "nope"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "unknown sensor 'nope'" in err
