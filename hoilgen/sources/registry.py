@@ -3,10 +3,10 @@
 With ``root`` the dataset's reader opens the real release; without it the embedded procedural
 source with that dataset's character is used (DESIGN.md: every command works on a fresh machine).
 
-Wiring status: the readers and the procedural generator are being written. Until they are wired
-here, every dataset name is served by the small deterministic stand-in source of the test suite
-(``tests/helpers/sources.py``, importable from a checkout of the repository), and ``root`` is
-refused with a clear message.
+Wiring status: BEHAVE's reader is wired; the other readers and the procedural generator are
+being written. Until they are wired here, every dataset name without ``root`` is served by the
+small deterministic stand-in source of the test suite (``tests/helpers/sources.py``, importable
+from a checkout of the repository), and ``root`` for the other datasets is refused clearly.
 """
 
 from __future__ import annotations
@@ -29,8 +29,16 @@ def open_source(name: str, *, root: str | None = None, body_model: str = "open",
     if name not in DATASETS:
         raise UserError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}")
     if root is not None:
-        raise UserError(f"reading the {name} release (--root) is not wired into hoilgen yet; omit --root")
+        return _reader(name, root, body_model=body_model, seed=seed, **options)
     return _stand_in(name, body_model=body_model, seed=seed, **options)
+
+
+def _reader(name: str, root: str, *, body_model: str, seed: int, **options: Any) -> Source:
+    if name == "behave":
+        from hoilgen.sources.behave import BehaveSource
+
+        return BehaveSource(root, body_model=body_model, seed=seed, **options)
+    raise UserError(f"reading the {name} release (--root) is not wired into hoilgen yet; omit --root")
 
 
 def _stand_in(name: str, *, body_model: str, seed: int, **options: Any) -> Source:

@@ -130,3 +130,15 @@ class StandWalkSource:
         else:
             pose[3] = [0.0, 0.05 * np.sin(2 * np.pi * 0.3 * t), 0.0]
         return pose.reshape(72)
+
+
+def stick_body_file(directory) -> str:
+    """A small SMPL-layout stick-figure model file (pure LBS) in ``directory``: fast to pose and cast."""
+    from pathlib import Path
+
+    from tests.helpers.body_files import write_model_file
+
+    path = Path(directory) / "SMPL_NEUTRAL.npz"
+    if not path.exists():
+        write_model_file(path, "smpl", np.random.default_rng(0), posedirs=False)
+    return str(path)
