@@ -104,7 +104,6 @@ def _rigid(pose: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------- beam patterns
 
 
-
 @dataclass(frozen=True)
 class NoiseModel:
     """Range noise and dropout of one sensor (metres, probabilities).
@@ -536,11 +535,13 @@ def block_keep_mask(
     """DAPT's laser-level mask: keep each (beam block, column block) of the whole turn's ray grid with
     probability ``block_keep_fraction``; True where a ray's block is kept. The draw covers the whole grid, so
     a ray's fate does not depend on which other rays are cast."""
-    beams, cols = grid_shape
-    n_rows = -(-int(beams) // noise.block_beams)
-    n_cols = -(-int(cols) // noise.block_azimuth_steps)
+    n_beams, n_columns = grid_shape
+    n_rows = -(-int(n_beams) // noise.block_beams)
+    n_cols = -(-int(n_columns) // noise.block_azimuth_steps)
     kept = rng.random((n_rows, n_cols)) < noise.block_keep_fraction
-    return kept[np.asarray(ring, np.int64) // noise.block_beams, np.asarray(azimuth_index, np.int64) // noise.block_azimuth_steps]
+    rows = np.asarray(ring, np.int64) // noise.block_beams
+    cols = np.asarray(azimuth_index, np.int64) // noise.block_azimuth_steps
+    return kept[rows, cols]
 
 
 def apply_noise(

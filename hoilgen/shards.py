@@ -605,7 +605,8 @@ def _check_frames(f: Mapping[str, np.ndarray], attrs: Mapping[str, Any], start: 
     n = len(f["sequence"])
     for key in ("keypoints", "joints", "body_pose", "betas", "transl", "object_pose", "sensor_pose", "box"):
         note(f"frames/{key}: {{n}} frame(s) with non-finite values", ~np.isfinite(f[key].reshape(n, -1)).all(axis=1))
-    note("frames/keypoint_contact: {n} frame(s) with values other than 0 and 1", (f["keypoint_contact"] > 1).any(axis=1))
+    note("frames/keypoint_contact: {n} frame(s) with values other than 0 and 1",
+         (f["keypoint_contact"] > 1).any(axis=1))
     present = f["object_present"]
     note("frames/keypoint_visible: {n} frame(s) with a visible object keypoint but no object",
          ~present & f["keypoint_visible"][:, OBJECT_KEYPOINT])

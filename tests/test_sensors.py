@@ -197,7 +197,8 @@ def test_windows_wrapping_across_180_degrees():
     az, _ = _ray_angles(rays.directions)
     assert len(rays) == 4 * 20
     assert np.all((az >= 170.0) | (az <= -170.0))
-    assert set(np.round(az[rays.ring == 0], 6)) == set(np.round(np.r_[np.arange(170.5, 180, 1), np.arange(-179.5, -170, 1)], 6))
+    expected = np.r_[np.arange(170.5, 180, 1), np.arange(-179.5, -170, 1)]
+    assert set(np.round(az[rays.ring == 0], 6)) == set(np.round(expected, 6))
 
 
 def test_ray_geometry_follows_the_beam_table():
