@@ -135,7 +135,7 @@ class Open3DScene:
             vertices, faces = self._meshes[i]
             if len(faces) == 0:
                 continue
-            gid = scene.add_triangles(o3c.Tensor.from_numpy(vertices), o3c.Tensor.from_numpy(faces.astype(np.uint32)))
+            gid = scene.add_triangles(o3c.Tensor(vertices), o3c.Tensor(faces.astype(np.uint32)))
             if gid != len(lookup):
                 raise RuntimeError(f"Open3D numbered geometry {gid}, expected {len(lookup)}")
             lookup.append(i)
@@ -180,12 +180,13 @@ class EmbreeScene:
         self._meshes = meshes
         self.n_geometries = len(meshes)
         self._scene = rtcore_scene.EmbreeScene()
-        self._handles = []  # keeps embreex's mesh objects (and their buffers) alive with the scene
+        self._handles = []  # embreex's mesh objects and their arrays live as long as the scene
         lookup = []
         for i, (vertices, faces) in enumerate(meshes):
             if len(faces) == 0:
                 continue
-            self._handles.append(mesh_construction.TriangleMesh(self._scene, vertices, faces.astype(np.int32)))
+            faces32 = np.ascontiguousarray(faces, np.int32)
+            self._handles.append((mesh_construction.TriangleMesh(self._scene, vertices, faces32), vertices, faces32))
             lookup.append(i)
         self._lookup = np.asarray(lookup, np.int32)
         self._search: dict[int, _TriangleSearch] = {}

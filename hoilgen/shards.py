@@ -666,7 +666,7 @@ def _coerce(value: Any, dtype: str, shape: tuple[int, ...], name: str) -> np.nda
     if want.kind in "ui" and array.size and (array.min() < np.iinfo(want).min or array.max() > np.iinfo(want).max):
         raise ValueError(f"{name} values do not fit in {dtype}")
     try:
-        array = np.ascontiguousarray(array.reshape(shape), dtype=want)
+        array = np.array(array.reshape(shape), dtype=want, order="C", copy=True)  # the record owns its data
     except ValueError:
         raise ValueError(f"{name} has shape {np.shape(value)}, expected {shape}") from None
     return array

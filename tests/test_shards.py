@@ -184,6 +184,14 @@ def test_shards_can_be_read_from_forked_worker_processes(tmp_path):
         assert pool.map(_frame_sum, [(path, i) for i in range(12)]) == expected
 
 
+def test_records_own_their_arrays(tmp_path):
+    xyz = np.zeros((4, 3), np.float32)
+    record = make_record(np.random.default_rng(0), 4)
+    record = FrameRecord(**{**record.__dict__, "xyz": xyz})
+    xyz[:] = 7.0  # a render loop reusing its buffer must not change what was added
+    assert np.all(record.xyz == 0.0)
+
+
 def test_records_and_writer_reject_malformed_frames(tmp_path):
     rng = np.random.default_rng(0)
     good = make_record(rng, 10)

@@ -74,6 +74,13 @@ def run(quick: bool) -> dict:
             "hit_fraction": round(float(scene.cast(origins, directions).hit.mean()), 3),
         }
         if backend == "open3d":
+            import open3d as o3d
+
+            raw = o3d.t.geometry.RaycastingScene()
+            raw.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+            rays = o3d.core.Tensor(np.concatenate([origins, directions], axis=1))
+            raw.cast_rays(rays)
+            out[backend]["raw_open3d_rays_per_s"] = round(n_rays / _median_s(lambda: raw.cast_rays(rays), repeats))
             single = build_scene([(vertices, faces)], backend, threads=1)
             single.cast(one_o, one_d)
             out[backend]["rays_per_s_1_thread"] = round(n_rays / _median_s(lambda: single.cast(origins, directions),
