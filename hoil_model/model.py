@@ -116,27 +116,33 @@ class HOIL(nn.Module):
 
     def parameter_counts(self) -> dict[str, int]:
         """Trainable parameters per component (PTv3's parts, CPPool's additions, HOIL's heads) and total."""
-        counts: dict[str, int] = {}
+        counts = dict.fromkeys(COMPONENTS, 0)
         for name, p in self.named_parameters():
             if p.requires_grad:
-                component = _component_of(name)
-                counts[component] = counts.get(component, 0) + p.numel()
+                counts[_component_of(name)] += p.numel()
+        counts = {k: v for k, v in counts.items() if v}
         counts["total"] = sum(counts.values())
         return counts
 
 
+COMPONENTS = (
+    "ptv3.stem", "ptv3.encoder", "ptv3.pooling", "cppool", "ptv3.decoder",
+    "feature_lift", "keypoint_queries", "keypoint_decoder", "point_heads", "keypoint_heads",
+)
 _CPPOOL_PARTS = ("f_part", "f_contact", "f_imp", "keypoint_context")
-_BACKBONE_PARTS = {"stem": "ptv3.stem", "encoder": "ptv3.encoder", "unpools": "ptv3.decoder", "decoder": "ptv3.decoder"}
+_COMPONENT_OF_MODULE = {
+    "stem": "ptv3.stem", "encoder": "ptv3.encoder", "unpools": "ptv3.decoder", "decoder": "ptv3.decoder",
+    "feature": "feature_lift", "queries": "keypoint_queries", "keypoint_decoder": "keypoint_decoder",
+    "point_heads": "point_heads", "keypoint_heads": "keypoint_heads",
+}
 
 
 def _component_of(parameter_name: str) -> str:
     """``backbone.pools.1.f_imp.0.weight`` → ``cppool``; ``point_heads.seg.0.bias`` → ``point_heads``."""
     parts = parameter_name.split(".")
-    if parts[0] != "backbone":
-        return parts[0]
-    if parts[1] == "pools":
+    if parts[0] == "backbone" and parts[1] == "pools":
         return "cppool" if parts[3] in _CPPOOL_PARTS else "ptv3.pooling"
-    return _BACKBONE_PARTS[parts[1]]
+    return _COMPONENT_OF_MODULE[parts[1] if parts[0] == "backbone" else parts[0]]
 
 
 def build_model(recipe) -> HOIL:

@@ -104,11 +104,12 @@ class SubMConv3d(nn.Module):
                 f"neighbour map for k={neighbours.kernel_size}, N={neighbours.n_points} does not fit "
                 f"a k={self.kernel_size} convolution of {feat.shape[0]} points"
             )
-        gathered = feat[neighbours.in_idx]
-        weight = self.weight.to(feat.dtype)
-        s = neighbours.splits
-        pieces = [gathered[s[d] : s[d + 1]] @ weight[d] for d in range(len(s) - 1) if s[d + 1] > s[d]]
-        contrib = torch.cat(pieces) if pieces else gathered.new_zeros(0, self.out_channels)
+        # split/unbind rather than slicing: their backward concatenates the pieces' gradients instead
+        # of writing each into a full-size zero tensor (27 or 125 times per convolution).
+        sizes = [b - a for a, b in zip(neighbours.splits[:-1], neighbours.splits[1:])]
+        pieces = torch.split(feat[neighbours.in_idx], sizes)
+        weights = self.weight.to(feat.dtype).unbind(0)
+        contrib = torch.cat([x @ w for x, w, size in zip(pieces, weights, sizes) if size])
         out = feat.new_zeros(feat.shape[0], self.out_channels).index_add_(0, neighbours.out_idx, contrib)
         if self.bias is not None:
             out = out + self.bias.to(out.dtype)
