@@ -1,0 +1,141 @@
+"""Recipes: one TOML file per run configuration, parsed into the modules' own config dataclasses.
+
+A recipe has the sections ``[model]`` (with ``[model.backbone]``, ``[model.cppool]``,
+``[model.heads]``: :class:`hoil_model.model.ModelConfig`), ``[data]``
+(:class:`hoil_model.data.DataConfig`) and ``[loss]`` (:class:`hoil_model.losses.LossConfig`).
+Omitted sections and keys take the dataclass defaults. Unknown sections or keys, values of the
+wrong type and invalid values raise :class:`hoilgen.errors.UserError` naming the file and key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hoil_model.data import DataConfig
+from hoil_model.losses import LossConfig
+from hoil_model.model import ModelConfig
+from hoilgen.errors import UserError
+
+FEATURE_CHANNELS = {"coord": 3, "intensity": 1}  # channels each ``data.features`` entry adds to ``feat``
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A whole run configuration: model, data and loss sections."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+
+    @property
+    def in_channels(self) -> int:
+        """Input feature channels of the model, set by the data section's features."""
+        return sum(FEATURE_CHANNELS[f] for f in self.data.features)
+
+
+def load_recipe(path: str | Path) -> Recipe:
+    """Read and validate a recipe file."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            table = tomllib.load(f)
+    except FileNotFoundError:
+        raise UserError(f"recipe not found: {path}") from None
+    except IsADirectoryError:
+        raise UserError(f"recipe is a directory, not a file: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"cannot read recipe {path}: {exc.strerror}") from None
+    try:
+        return parse_recipe(table)
+    except UserError as exc:
+        raise UserError(f"{path}: {exc}") from None
+
+
+def parse_recipe(table: dict[str, Any]) -> Recipe:
+    """A :class:`Recipe` from an already-parsed TOML table."""
+    return from_table(Recipe, table, "")
+
+
+def from_table(cls: type, table: Any, key: str) -> Any:
+    """Build dataclass ``cls`` from a TOML table, checking every key and value type."""
+    where = key or "recipe"
+    if not isinstance(table, dict):
+        raise UserError(f"{where}: expected a table, got {_kind(table)}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    for name in table:
+        if name not in names:
+            kind = "section" if isinstance(table[name], dict) else "key"
+            raise UserError(f"{_join(key, name)}: unknown {kind} (expected one of: {', '.join(names)})")
+    values = {name: _convert(hints[name], value, _join(key, name)) for name, value in table.items()}
+    return cls(**values)
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    """``value`` from TOML as type ``tp`` (dataclass, bool/int/float/str, Literal, tuple, Path, ``X | None``)."""
+    if dataclasses.is_dataclass(tp):
+        return from_table(tp, value, key)
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Union or origin is types.UnionType:
+        errors = []
+        for option in (a for a in args if a is not type(None)):
+            try:
+                return _convert(option, value, key)
+            except UserError as exc:
+                errors.append(str(exc))
+        raise UserError(errors[0])
+    if origin is typing.Literal:
+        if value not in args:
+            raise UserError(f"{key}: expected one of {', '.join(repr(a) for a in args)}, got {value!r}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, list):
+            raise UserError(f"{key}: expected an array, got {_kind(value)}")
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            if len(value) != len(args):
+                raise UserError(f"{key}: expected an array of {len(args)} values, got {len(value)}")
+            return tuple(_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        items = [_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise UserError(f"{key}: expected a table, got {_kind(value)}")
+        return {k: _convert(args[1], v, _join(key, k)) for k, v in value.items()}
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise UserError(f"{key}: expected true or false, got {_kind(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise UserError(f"{key}: expected an integer, got {_kind(value)}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UserError(f"{key}: expected a number, got {_kind(value)}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise UserError(f"{key}: expected a string, got {_kind(value)}")
+        return value
+    if tp is Path:
+        if not isinstance(value, str):
+            raise UserError(f"{key}: expected a path string, got {_kind(value)}")
+        return Path(value)
+    raise TypeError(f"recipe field {key} has a type the loader does not handle: {tp!r}")
+
+
+def _join(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def _kind(value: Any) -> str:
+    names = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array", dict: "a table"}
+    return f"{names.get(type(value), type(value).__name__)} ({value!r})" if not isinstance(value, (dict, list)) else names[type(value)]
