@@ -207,6 +207,97 @@ class ShardStats:
     points: list[int] = field(default_factory=list)
 
 
+@dataclass(frozen=True, eq=False)
+class FrameGeometry:
+    """One frame's scene in the sensor frame and the rays it casts (everything before ray casting)."""
+
+    frame: Frame
+    sensor_pose: np.ndarray  # sensor -> world
+    native_to_world: np.ndarray
+    human_vertices: np.ndarray
+    human_faces: np.ndarray
+    joints: np.ndarray  # (24, 3), sensor frame
+    object_vertices: np.ndarray | None
+    object_faces: np.ndarray | None
+    ground: Plane
+    boxes: tuple[Box, ...]
+    rays: sensors.Rays
+    farthest: float  # range of the farthest human or object vertex
+
+    @property
+    def meshes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Human (geometry 0) and, if present, object (geometry 1)."""
+        human = [(self.human_vertices, self.human_faces)]
+        return human if self.object_vertices is None else human + [(self.object_vertices, self.object_faces)]
+
+
+def frame_geometry(
+    posed: PosedFrame,
+    template: ObjectTemplate | None,
+    context: SequenceContext,
+    sensor: sensors.Sensor,
+    config: RenderConfig,
+) -> FrameGeometry | str:
+    """Place one posed frame in front of the sensor and pick its rays; a skip reason instead when the
+    input is not finite, a mesh is degenerate, or the human is outside the vertical field of view."""
+    frame = posed.frame
+    body = frame.body
+    if not (_finite(body.pose, body.betas, body.transl, frame.to_world) and (frame.object is None or _finite(frame.object.pose))):
+        return "invalid_input"
+    if not _finite(posed.vertices, posed.joints24):
+        return "degenerate_mesh"
+
+    placement = context.placement
+    sensor_pose = placement.sensor_pose(frame.timestamp - context.first_time)
+    native_to_world = _lifted(frame, placement)
+    native_to_sensor = np.linalg.solve(sensor_pose, native_to_world)
+    rot, shift = native_to_sensor[:3, :3], native_to_sensor[:3, 3]
+    human_v = posed.vertices @ rot.T + shift
+    if _degenerate(human_v):
+        return "degenerate_mesh"
+    obj_v = obj_f = None
+    if template is not None:
+        obj_v = template.posed_vertices(frame.object) @ rot.T + shift
+        obj_f = template.faces
+        if not _finite(obj_v) or _degenerate(obj_v) or len(obj_f) == 0 or obj_f.max() >= len(obj_v):
+            return "degenerate_mesh"
+    if not _in_vertical_fov(human_v, sensor):
+        return "outside_fov"
+
+    everything = human_v if obj_v is None else np.concatenate([human_v, obj_v])
+    lo = everything.min(axis=0) - config.window_margin
+    hi = everything.max(axis=0) + config.window_margin
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    window = sensors.angular_window(corners, sensor, margin_deg=0.0)
+    phase = sensors.random_phase(sensor, _stream(config, frame, "phase"))
+    rays = sensors.sensor_rays(sensor, window, phase)
+    if len(rays) == 0:
+        return "outside_fov"
+    ground, boxes = _background_in_sensor_frame(placement, sensor_pose)
+    return FrameGeometry(
+        frame=frame, sensor_pose=sensor_pose, native_to_world=native_to_world,
+        human_vertices=human_v, human_faces=posed.model.faces, joints=posed.joints24 @ rot.T + shift,
+        object_vertices=obj_v, object_faces=obj_f, ground=ground, boxes=boxes, rays=rays,
+        farthest=float(np.sqrt((everything * everything).sum(axis=1).max())),
+    )
+
+
+def cast_rays(geometry: FrameGeometry, backend: str) -> scene.Hits:
+    """First hit of every ray: the mesh scene (a BVH over human and object) or the analytic background."""
+    rays = geometry.rays
+    hits = raycast.build_scene(geometry.meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
+    background_t = scene.intersect_background(rays.origins, rays.directions, geometry.ground, geometry.boxes)
+    return scene.nearest_hits(hits.t, hits.geometry, hits.face, background_t)
+
+
+def vertex_contact(geometry: FrameGeometry, threshold: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Human and object vertex contact (exact vertex-to-surface distance below ``threshold``)."""
+    if geometry.object_vertices is None:
+        return np.zeros(len(geometry.human_vertices), dtype=bool), None
+    return labels.mesh_contact(geometry.human_vertices, geometry.human_faces, geometry.object_vertices,
+                               geometry.object_faces, threshold)
+
+
 def render_frame(
     posed: PosedFrame,
     template: ObjectTemplate | None,
@@ -219,118 +310,55 @@ def render_frame(
     """Render one posed frame into a shard record; a skip reason (one of :data:`SKIP_REASONS`) instead
     when it cannot or should not be written. ``object_id`` keys the shard's objects table; betas are
     zero-padded to the shard's ``n_betas``."""
-    frame = posed.frame
-    body = frame.body
-    if not (_finite(body.pose, body.betas, body.transl, frame.to_world) and (frame.object is None or _finite(frame.object.pose))):
-        return "invalid_input"
-    if not _finite(posed.vertices, posed.joints24):
-        return "degenerate_mesh"
-
-    placement = context.placement
-    time = frame.timestamp - context.first_time
-    sensor_pose = placement.sensor_pose(time)
-    native_to_world = _lifted(frame, placement)
-    native_to_sensor = np.linalg.solve(sensor_pose, native_to_world)
-    rot, shift = native_to_sensor[:3, :3], native_to_sensor[:3, 3]
-
-    human_v = posed.vertices @ rot.T + shift
-    joints = posed.joints24 @ rot.T + shift
-    faces = posed.model.faces
-    if _degenerate(human_v):
-        return "degenerate_mesh"
-
-    obj_v = obj_f = None
-    object_pose = np.eye(4)
-    if template is not None:
-        obj_v = template.posed_vertices(frame.object) @ rot.T + shift
-        obj_f = template.faces
-        if not _finite(obj_v) or _degenerate(obj_v) or len(obj_f) == 0 or obj_f.max() >= len(obj_v):
-            return "degenerate_mesh"
-        object_pose = native_to_world @ frame.object.pose
-
-    if not _in_vertical_fov(human_v, sensor):
-        return "outside_fov"
-    geometry = human_v if obj_v is None else np.concatenate([human_v, obj_v])
-    lo = geometry.min(axis=0) - config.window_margin
-    hi = geometry.max(axis=0) + config.window_margin
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    window = sensors.angular_window(corners, sensor, margin_deg=0.0)
-
-    streams = _FrameStreams(config.seed, frame.dataset, frame.sequence, frame.frame_index)
-    rays = sensors.sensor_rays(sensor, window, sensors.random_phase(sensor, streams.rng("phase")))
-    if len(rays) == 0:
-        return "outside_fov"
-
-    meshes = [(human_v, faces)] + ([] if obj_v is None else [(obj_v, obj_f)])
-    hits = raycast.build_scene(meshes, backend=config.backend, threads=1).cast(rays.origins, rays.directions)
-    ground, boxes = _background_in_sensor_frame(placement, sensor_pose)
-    background_t = scene.intersect_background(rays.origins, rays.directions, ground, boxes)
-    merged = scene.nearest_hits(hits.t, hits.geometry, hits.face, background_t)
-
-    ranges, keep = sensors.apply_sensor_noise(sensor, rays, merged.t, streams.rng("noise"), context.beam_bias)
-    keep &= merged.kind != scene.MISS
-    farthest = float(np.sqrt((geometry * geometry).sum(axis=1).max()))
-    keep &= (merged.kind != scene.BACKGROUND) | (merged.t <= farthest + config.background_depth)
-    kind, face = merged.kind[keep], merged.face[keep]
-    is_human = kind == scene.HUMAN
-    n_human = int(is_human.sum())
-    if n_human < config.min_points:
+    geometry = frame_geometry(posed, template, context, sensor, config)
+    if isinstance(geometry, str):
+        return geometry
+    frame, rays = geometry.frame, geometry.rays
+    hits = cast_rays(geometry, config.backend)
+    ranges, keep = sensors.apply_sensor_noise(sensor, rays, hits.t, _stream(config, frame, "noise"), context.beam_bias)
+    keep &= hits.kind != scene.MISS
+    keep &= (hits.kind != scene.BACKGROUND) | (hits.t <= geometry.farthest + config.background_depth)
+    kind, face = hits.kind[keep], hits.face[keep]
+    if int((kind == scene.HUMAN).sum()) < config.min_points:
         return "too_few_points"
 
-    if obj_v is not None:
-        human_vc, object_vc = labels.mesh_contact(human_v, faces, obj_v, obj_f, config.contact_threshold)
-        human_fc = labels.face_contact(human_vc, faces)
-        object_fc = labels.face_contact(object_vc, obj_f)
-    else:
-        human_vc = np.zeros(len(human_v), dtype=bool)
-        object_vc = None
-        human_fc = np.zeros(len(faces), dtype=bool)
-        object_fc = np.zeros(0, dtype=bool)
-
-    is_object = kind == scene.OBJECT
+    human_vc, object_vc = vertex_contact(geometry, config.contact_threshold)
+    human_fc = labels.face_contact(human_vc, geometry.human_faces)
+    object_fc = np.zeros(0, dtype=bool) if object_vc is None else labels.face_contact(object_vc, geometry.object_faces)
     part, contact = _hit_labels(kind, face, posed.model.face_parts, human_fc, object_fc)
-    xyz = sensors.points_along_rays(rays.origins[keep], rays.directions[keep], ranges[keep])
 
-    centroid = None if obj_v is None else labels.surface_centroid(obj_v, obj_f)
-    keypoints, visible = labels.keypoints(joints, centroid, object_visible=bool(is_object.any()))
-    keypoint_contact = labels.keypoint_contact(human_vc, posed.model.vertex_parts, object_vc)
-    body_pose, transl = _placed_body(body.pose, body.family, posed, native_to_world)
-
+    obj_v = geometry.object_vertices
+    centroid = None if obj_v is None else labels.surface_centroid(obj_v, geometry.object_faces)
+    keypoints, visible = labels.keypoints(geometry.joints, centroid, object_visible=bool((kind == scene.OBJECT).any()))
+    body = frame.body
+    body_pose, transl = _placed_body(body.pose, body.family, posed, geometry.native_to_world)
     betas = np.zeros(n_betas, dtype=np.float32)
     betas[: min(n_betas, body.betas.size)] = body.betas[:n_betas]
     return FrameRecord(
-        xyz=xyz,
+        xyz=sensors.points_along_rays(rays.origins[keep], rays.directions[keep], ranges[keep]),
         part=part,
         contact=contact,
         ring=rays.ring[keep],
         keypoints=keypoints,
         keypoint_visible=visible,
-        keypoint_contact=keypoint_contact,
-        joints=joints,
+        keypoint_contact=labels.keypoint_contact(human_vc, posed.model.vertex_parts, object_vc),
+        joints=geometry.joints,
         body_pose=body_pose,
         betas=betas,
         transl=transl,
-        sensor_pose=sensor_pose,
-        box=labels.human_box(human_v, joints),
+        sensor_pose=geometry.sensor_pose,
+        box=labels.human_box(geometry.human_vertices, geometry.joints),
         sequence=frame.sequence,
         frame_index=int(frame.frame_index),
         seed=seeding.seed(config.seed, frame.dataset, frame.sequence, frame.frame_index),
         object_id=object_id if template is not None else -1,
-        object_pose=object_pose,
+        object_pose=None if template is None else geometry.native_to_world @ frame.object.pose,
     )
 
 
-@dataclass(frozen=True)
-class _FrameStreams:
-    """The named random streams of one frame."""
-
-    seed: int
-    dataset: str
-    sequence: str
-    frame: int
-
-    def rng(self, purpose: str) -> np.random.Generator:
-        return seeding.rng(self.seed, self.dataset, self.sequence, self.frame, purpose)
+def _stream(config: RenderConfig, frame: Frame, purpose: str) -> np.random.Generator:
+    """The frame's random stream for one purpose (``phase``, ``noise``)."""
+    return seeding.rng(config.seed, frame.dataset, frame.sequence, frame.frame_index, purpose)
 
 
 def _hit_labels(
