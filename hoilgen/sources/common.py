@@ -147,14 +147,14 @@ def fit_ground(
 ) -> Ground:
     """The ground under a sequence from its support points (native coordinates, (N, 3)).
 
-    ``points`` are the lowest body points of the sequence's frames (the lowest vertex of each
-    foot per frame): most rest on the ground; raised feet, jumps and sitting give outliers above
-    it, noise a few below. Heights along ``up_prior`` are fitted by a plane
-    ``h = c + s . x`` over the points' in-plane coordinates x, trimming points above the fit with
-    a shrinking band (0.25 m down to ``inlier``), so the fit settles on the lower envelope. A slope
-    is fitted only along in-plane directions where the points spread at least ``min_spread``
-    metres (two standard deviations): a person standing on one spot does not fix a tilt, and the
-    prior is kept there. A normal more than ``max_tilt_deg`` from the prior falls back to it.
+    ``points`` are the lowest body points of the sequence's frames (the lowest foot vertex of
+    each frame): while a foot is on the ground they lie on it; jumps, sitting with the feet off
+    the floor and fitting noise give outliers. Heights along ``up_prior`` are fitted by a plane
+    ``h = c + s . x`` over the points' in-plane coordinates x by least squares, trimming points
+    whose residual exceeds a shrinking band (0.25 m down to ``inlier``). A slope is fitted only
+    along in-plane directions where the points spread at least ``min_spread`` metres (two
+    standard deviations): a person standing on one spot does not fix a tilt, and the prior is
+    kept there. A normal more than ``max_tilt_deg`` from the prior falls back to the prior.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
@@ -166,30 +166,24 @@ def fit_ground(
     flat = (pts - pts.mean(axis=0)) @ basis.T
     variance, axes = np.linalg.eigh(np.cov(flat.T) if len(pts) > 2 else np.zeros((2, 2)))
     active = axes[:, 2.0 * np.sqrt(np.maximum(variance, 0.0)) >= min_spread]  # (2, k) well-spread directions
-    x = flat @ active
+    design = np.concatenate([np.ones((len(pts), 1)), flat @ active], axis=1)
     heights = pts @ prior
-    keep = np.ones(len(pts), dtype=bool)
-    coef = np.zeros(1 + active.shape[1])
-    design = np.concatenate([np.ones((len(pts), 1)), x], axis=1)
-    for band in (np.inf, 0.25, 0.12, 0.06, inlier, inlier):
-        if keep.sum() <= design.shape[1]:
+    keep = heights <= np.percentile(heights, 50) + 0.25  # start from the lower half's neighbourhood
+    coef = np.zeros(design.shape[1])
+    for band in (0.25, 0.12, 0.06, inlier, inlier, inlier):
+        if keep.sum() < design.shape[1] + 1:
             break
         coef = np.linalg.lstsq(design[keep], heights[keep], rcond=None)[0]
-        residual = heights - design @ coef
-        if np.isinf(band):
-            band = max(0.25, float(np.percentile(residual, 50)) + 0.25)
-        keep = residual < band
-        if band == inlier:
-            low = np.percentile(residual[keep], 5) if keep.any() else 0.0
-            keep &= residual > low - inlier
-    slope = active @ coef[1:]  # height change per metre along the in-plane axes
-    normal = prior - basis.T @ slope
+        keep = np.abs(heights - design @ coef) < band
+    normal = prior - basis.T @ (active @ coef[1:])
     normal = normal / np.linalg.norm(normal)
-    tilt = np.degrees(np.arccos(np.clip(normal @ prior, -1.0, 1.0)))
+    tilt = float(np.degrees(np.arccos(np.clip(normal @ prior, -1.0, 1.0))))
     if tilt > max_tilt_deg:
-        normal, keep = prior, heights <= np.percentile(heights, 10) + inlier
+        normal, tilt = prior, 0.0
+        level = np.percentile(heights, 10)
+        keep = np.abs(heights - level) < inlier
     on_ground = pts[keep] if keep.any() else pts
-    return Ground(up=normal, height=float(np.median(on_ground @ normal)), fitted_tilt=bool(active.shape[1]) and tilt <= max_tilt_deg)
+    return Ground(up=normal, height=float(np.median(on_ground @ normal)), fitted_tilt=bool(active.shape[1]) and tilt > 0.0)
 
 
 def body_up(global_orient: np.ndarray) -> np.ndarray:
@@ -317,8 +311,9 @@ class Motion:
 # model's y-up rest frame), to a centimetre or two. Used only to retarget onto the open body when
 # a release does not store the pelvis offset and no model file of the family is at hand.
 NOMINAL_REST_PELVIS = {"smpl": (0.0, -0.22, 0.03), "smplh": (0.0, -0.22, 0.03), "smplx": (0.0, -0.35, 0.01)}
-FOOT_PARTS = ((7, 10), (8, 11))  # SMPL parts of the left and right ankle + foot
+FOOT_PARTS = (7, 8, 10, 11)  # SMPL parts of the ankles and feet
 MAX_SUPPORT_FRAMES = 240  # frames posed to find a sequence's ground
+GROUND_PASSES = 6  # ground fits at most, until the up direction moves less than 0.05 degrees
 
 
 class RenderBody:
@@ -400,26 +395,27 @@ class _Posable:
     expression: np.ndarray | None
 
 
-def support_points(model: Any, body: _Posable, up: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """The lowest vertex of each foot (along ``up``) in each frame of ``rows``, (2 len(rows), 3).
+def foot_vertices(model: Any, body: _Posable, rows: np.ndarray) -> np.ndarray:
+    """The posed foot vertices of the frames in ``rows``, (len(rows), Vf, 3).
 
     Feet are the SMPL ankle and foot parts of the model's vertices; a model without them (a
-    degenerate test mesh) gives the lowest vertex of the whole body instead.
+    degenerate test mesh) gives the whole body instead.
     """
-    groups = [np.isin(model.vertex_parts, parts) for parts in FOOT_PARTS]
-    if not all(g.any() for g in groups):
-        groups = [np.ones(model.num_vertices, dtype=bool)]
+    feet = np.isin(model.vertex_parts, FOOT_PARTS)
+    if not feet.any():
+        feet = np.ones(model.num_vertices, dtype=bool)
     expression = None
     if body.expression is not None and model.num_expression:
         expression = body.expression[rows, : model.num_expression]
     with np.errstate(invalid="ignore", over="ignore"):
         out = model.forward(body.pose[rows], body.betas[rows, : model.num_betas], body.transl[rows], expression=expression)
-    points = []
-    for group in groups:
-        feet = out.vertices[:, group]
-        lowest = np.argmin(feet @ up, axis=1)
-        points.append(feet[np.arange(len(rows)), lowest])
-    return np.concatenate(points)
+    return out.vertices[:, feet]
+
+
+def lowest_points(vertices: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Each frame's lowest vertex along ``up``: (T, V, 3) -> (T, 3)."""
+    lowest = np.argmin(vertices @ up, axis=1)
+    return vertices[np.arange(len(vertices)), lowest]
 
 
 def _support_rows(n: int) -> np.ndarray:
@@ -431,22 +427,26 @@ def _place(motion: Motion, body: RenderBody, native: NativeFrame, posable: _Posa
 
     A fixed native frame keeps the release's translations, except that the open body (other limb
     lengths) is shifted along the native up so its feet rest on the ground again. Otherwise the
-    ground is fitted to the rendered body's support points, twice (the second time with the
-    lowest points taken along the first fit's up).
+    ground is fitted to the rendered body's lowest foot points, repeatedly: each pass takes the
+    lowest points along the previous pass's up (which foot vertex is lowest depends on it).
     """
     model = body.model(motion.gender)
-    rows = _support_rows(len(motion))
+    feet = foot_vertices(model, posable, _support_rows(len(motion)))
     if native.ground_known:
         to_world = np.asarray(native.to_world, dtype=np.float64)
         if not body.is_open:
             return to_world, posable.transl
         up = to_world[2, :3]
-        heights = support_points(model, posable, up, rows) @ up + to_world[2, 3]
+        heights = lowest_points(feet, up) @ up + to_world[2, 3]
         ground = fit_ground(np.outer(heights, [0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]), max_tilt_deg=0.0)
         return to_world, posable.transl - ground.height * up
-    up = _prior_up(native, motion.pose[:, :3])
-    ground = fit_ground(support_points(model, posable, up, rows), up)
-    ground = fit_ground(support_points(model, posable, ground.up, rows), ground.up)
+    ground = Ground(up=_prior_up(native, motion.pose[:, :3]), height=0.0)
+    for _ in range(GROUND_PASSES):
+        fitted = fit_ground(lowest_points(feet, ground.up), ground.up)
+        converged = np.degrees(np.arccos(np.clip(fitted.up @ ground.up, -1.0, 1.0))) < 0.05
+        ground = fitted
+        if converged:
+            break
     return ground.to_world(), posable.transl
 
 

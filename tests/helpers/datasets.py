@@ -80,12 +80,14 @@ ODD_FRAME = rigid(rot_x(0.3) @ rot_y(0.7) @ rot_x(-1.9), [0.5, -0.2, 1.0])
 
 
 def walking_motion(model, rng: np.random.Generator, n_frames: int, ground_to_native: np.ndarray, hands: bool = True,
-                   fps: float = 30.0, lean_deg: float = 8.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   fps: float = 30.0, lean_deg: float = 8.0, expression: np.ndarray | None = None,
+                   overrides: tuple[tuple[slice, np.ndarray], ...] = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pose (T, 3J), betas (T, B), transl (T, 3)) of a person walking on the ground, native frame.
 
     Built in the y-up ground frame (legs swinging, so one foot at a time leaves the ground, the
-    path 1 m/s along a random heading, the whole body leaning ``lean_deg`` forward so its own
-    upright direction is not the ground's), lifted so the lowest vertex touches y = 0, then moved
+    path an arc of 1 m radius from a random heading, the whole body leaning ``lean_deg`` forward so its own
+    upright direction is not the ground's), ``overrides`` (slice, values) written into the pose,
+    lifted so the lowest vertex touches y = 0, then moved
     rigidly into the native frame: ``R' = A R``, ``t' = A (J0 + t) + b - J0``.
     """
     n_joints = model.num_joints
@@ -102,16 +104,18 @@ def walking_motion(model, rng: np.random.Generator, n_frames: int, ground_to_nat
     lean = np.deg2rad(lean_deg) * np.array([np.cos(heading), 0.0, -np.sin(heading)])  # forward, about the body's x
     pose[:, 0] = matrix_to_axis_angle(axis_angle_to_matrix(lean) @ axis_angle_to_matrix(np.array([0.0, heading, 0.0])))
     pose = pose.reshape(n_frames, -1)
+    for where, values in overrides:  # e.g. absolute hand poses: pose correctives couple every joint
+        pose[:, where] = values
     betas = np.repeat(rng.normal(0.0, 1.0, (1, model.num_betas)), n_frames, axis=0)
-    rest = model.forward(pose, betas).vertices
+    rest = model.forward(pose, betas, expression=expression).vertices
     lift = -rest[:, :, 1].min(axis=1)
-    times = np.arange(n_frames) / fps
-    direction = np.array([np.sin(heading), 0.0, np.cos(heading)])
+    arc = np.linspace(0.0, 2.0, n_frames)  # a 1 m radius arc of 2 rad, so the path spreads both ways
+    along = np.stack([np.sin(arc), np.zeros(n_frames), 1.0 - np.cos(arc)], axis=1)
     start = np.array([rng.uniform(-0.5, 0.5), 0.0, rng.uniform(-0.5, 0.5)])
-    transl = start + times[:, None] * direction * max(1.0, 1.2 * fps / n_frames)
+    transl = start + along @ rot_y(heading).T
     transl[:, 1] = lift
     a, b = ground_to_native[:3, :3], ground_to_native[:3, 3]
-    j0 = model.rest_joints(betas)[:, 0]
+    j0 = model.forward(np.zeros_like(pose), betas, expression=expression).joints[:, 0]
     native_pose = pose.copy()
     native_pose[:, :3] = matrix_to_axis_angle(a @ axis_angle_to_matrix(pose[:, :3]))
     native_transl = (j0 + transl) @ a.T + b - j0
@@ -204,4 +208,69 @@ def write_behave(root: Path, models: Path, rng: np.random.Generator, sequences: 
             np.savez(seq / "object_fit_all.npz", angles=angles, trans=obj_pose[:, :3, 3], frame_times=np.array(names))
             (seq / "info.json").write_text(json.dumps(info))
         truths[seq_id] = Truth(subject, gender, "smplh", pose, betas, transl, up, height, times, obj, obj_pose)
+    return truths
+
+
+# ---------------------------------------------------------------------------------------------
+# InterCap
+
+
+def hand_pca(model_file: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(components (2, 45, 45), means (2, 45)) straight from a fixture SMPL-H / SMPL-X file."""
+    data = np.load(model_file, allow_pickle=True) if model_file.suffix == ".npz" else pickle.loads(model_file.read_bytes())
+    comps = np.stack([np.asarray(data[f"hands_components{s}"]) for s in "lr"])
+    means = np.stack([np.asarray(data[f"hands_mean{s}"]) for s in "lr"])
+    return comps, means
+
+
+def write_intercap(root: Path, models: Path, rng: np.random.Generator, sequences: dict[tuple[str, str, int], int],
+                   layout: str = "split", n_pca: int = 12) -> dict[str, Truth]:
+    """An InterCap tree; ``sequences`` maps (subject '01', object '01', segment k) to frame counts.
+
+    ``layout`` ``split``: ``res_1.pkl`` per-frame dicts (batch axis 1) + ``res_2.pkl`` object arrays;
+    ``stacked``: one ``res_2.pkl`` with every array stacked over frames (the later release).
+    """
+    genders = {"01": "male", "02": "male", "03": "female"}
+    truths = {}
+    (root / "objs").mkdir(parents=True, exist_ok=True)
+    for obj_id in sorted({o for _, o, _ in sequences}):
+        box_mesh(offset=(0.2 + 0.1 * int(obj_id), -0.1, 0.05)).export(root / "objs" / f"{obj_id}.ply")
+    for (sub, obj_id, seg), n in sequences.items():
+        gender = genders[sub]
+        path = models / "smplx" / f"SMPLX_{gender.upper()}.npz"
+        model = load_body_model(path)
+        expression = rng.normal(0.0, 0.5, (n, 10)).astype(np.float32).astype(np.float64)
+        comps, means = hand_pca(path)
+        coeffs = rng.normal(0.0, 1.0, (2, n, n_pca)).astype(np.float32)
+        hands = [coeffs[side].astype(np.float64) @ comps[side][:n_pca] + means[side] for side in (0, 1)]
+        pose, betas, transl = walking_motion(model, rng, n, CAMERA_TILTED, hands=False, expression=expression,
+                                             overrides=((slice(75, 120), hands[0]), (slice(120, 165), hands[1])))
+        absolute = pose.copy()
+        pose, betas, transl, expression = (a.astype(np.float32) for a in (pose, betas, transl, expression))
+        template = trimesh.load(root / "objs" / f"{obj_id}.ply", process=False).vertices
+        obj_pose = random_object_poses(rng, transl)
+        angles = matrix_to_axis_angle(obj_pose[:, :3, :3]).astype(np.float32)
+        ob_trans = obj_pose[:, :3, 3].astype(np.float32)
+        frames = [{
+            "global_orient": pose[None, i, :3], "body_pose": pose[None, i, 3:66], "jaw_pose": pose[None, i, 66:69],
+            "leye_pose": pose[None, i, 69:72], "reye_pose": pose[None, i, 72:75],
+            "left_hand_pose": coeffs[0, i][None], "right_hand_pose": coeffs[1, i][None],
+            "betas": betas[None, i], "expression": expression[None, i], "transl": transl[None, i],
+        } for i in range(n)]
+        folder = root / "Res" / sub / obj_id / f"Seg_{seg}"
+        if layout == "split":
+            dump_pickle(folder / "res_1.pkl", frames)
+            dump_pickle(folder / "res_2.pkl", {"ob_pose": angles, "ob_trans": ob_trans})
+        else:
+            stacked = {k: np.concatenate([f[k] for f in frames]) for k in frames[0]}
+            stacked["body_pose"] = stacked["body_pose"].reshape(n, 21, 3)
+            dump_pickle(folder / "res_2.pkl", {**stacked, "ob_pose": angles, "ob_trans": ob_trans})
+        absolute[:, :75] = pose[:, :75]
+        rot = axis_angle_to_matrix(angles.astype(np.float64))
+        posed = np.einsum("tij,vj->tvi", rot, template) + ob_trans.astype(np.float64)[:, None]
+        up, height = native_ground(CAMERA_TILTED)
+        name = {"01": "suitcase1", "02": "skate", "07": "chair1"}[obj_id]
+        truths[f"{sub}_{obj_id}_{seg}"] = Truth(
+            sub, gender, "smplx", absolute, betas.astype(np.float64), transl.astype(np.float64), up, height,
+            np.arange(n) / 30.0, name, None, expression=expression.astype(np.float64), extra={"posed_object": posed})
     return truths
