@@ -60,6 +60,7 @@ def shard_report(path: str | os.PathLike[str], frame: int | None = None) -> dict
         "sequences": len(attrs.get("sequences", [])),
         "objects": {k: v.get("name") for k, v in attrs.get("objects", {}).items()},
         "seed": attrs.get("generator", {}).get("seed"),
+        "generator": attrs.get("generator", {}),
         "arrays": {name: {"dtype": str(a.dtype), "shape": list(a.shape)} for name, a in _arrays(shard).items()},
         "points_per_frame": _spread(counts),
         "classes": {name: int(c) for name, c in zip(CLASSES, classes)},
@@ -106,6 +107,7 @@ def format_report(report: dict[str, Any]) -> str:
         f"sensor {report['sensor']['name']} ({report['sensor']['beams']} beams), {report['fps']:g} fps, seed {report['seed']}",
         f"frames:           {report['frames']} in {report['sequences']} sequence(s), {report['frames_with_object']} with an object",
         f"points:           {report['points']}",
+        "generator:        " + _settings_line(report["generator"]),
         f"points per frame: " + (f"min {ppf['min']}, median {ppf['median']:g}, max {ppf['max']}" if ppf else "-"),
         "arrays:",
     ]
@@ -230,6 +232,17 @@ def _arrays(shard: Shard) -> dict[str, Any]:
         for name, array in sorted(group[section].arrays()):
             out[f"{section}/{name}"] = array
     return out
+
+
+def _settings_line(generator: dict[str, Any]) -> str:
+    """The render settings that matter most when reading a shard, on one line."""
+    config = generator.get("config", {})
+    keys = ("dataset", "frames", "shard_size", "range_min", "range_max", "sensor_height", "object_prob",
+            "wall_prob", "backend", "body_model")
+    shown = ", ".join(f"{k} {config[k]}" for k in keys if k in config)
+    version = generator.get("version")
+    return (f"{generator.get('package', '?')} {version}" if version else str(generator.get("package", "?"))) + (
+        f": {shown}" if shown else "")
 
 
 def _spread(counts: np.ndarray) -> dict[str, float] | None:

@@ -128,10 +128,9 @@ def resolve_sensor(config: RenderConfig) -> sensors.Sensor:
 
 @dataclass(frozen=True)
 class SequenceSlice:
-    """Frames ``start <= i < stop`` of one sequence (``index`` counts sequences from the source's start)."""
+    """Frames ``start <= i < stop`` of one sequence."""
 
     ref: SequenceRef
-    index: int
     start: int
     stop: int
 
@@ -156,7 +155,7 @@ def plan_shards(sequences: Iterable[SequenceRef], frames: int, shard_size: int) 
     """
     slices: list[list[SequenceSlice]] = []
     offset = 0
-    for index, ref in enumerate(sequences):
+    for ref in sequences:
         if offset >= frames:
             break
         n = min(int(ref.n_frames), frames - offset)
@@ -167,7 +166,7 @@ def plan_shards(sequences: Iterable[SequenceRef], frames: int, shard_size: int) 
             stop = min(n, start + room)
             while len(slices) <= shard:
                 slices.append([])
-            slices[shard].append(SequenceSlice(ref=ref, index=index, start=start, stop=stop))
+            slices[shard].append(SequenceSlice(ref=ref, start=start, stop=stop))
             start = stop
         offset += n
     return [ShardPlan(index=i, slices=tuple(s)) for i, s in enumerate(slices)]
