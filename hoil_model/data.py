@@ -1,19 +1,11 @@
-"""Training and evaluation data from hoilgen shards: ``DataConfig``, ``ShardDataset``, the mixture
-sampler and collation into flat point batches (the data ↔ model contract).
+"""Training and evaluation data from hoilgen shards: ``DataConfig``, ``ShardDataset`` and
+collation into flat point batches (the data ↔ model contract); ``make_loader`` wires them to the
+mixture sampler of :mod:`hoil_model.sampling`.
 
-Reading: frames are read in blocks of ``block_frames`` consecutive frames (one zarr read per array
-per block) and the dataset keeps the last ``cache_blocks`` blocks. :class:`MixtureSampler`
-shuffles *block visits*, then frames within a buffer of ``buffer_blocks`` visits, so a worker reads
-each block of a visit once, not once per frame.
-
-Mixture ratios: a ratio r for a dataset of F frames means each of its frames is visited r times
-per epoch in expectation: every frame ⌊r⌋ times, plus a seeded random subset (without
-replacement) of round((r - ⌊r⌋)·F) frames once more. The epoch length is therefore fixed:
-Σ_d ⌊r_d⌋·F_d + round((r_d - ⌊r_d⌋)·F_d).
-
-Determinism: the sampler yields :class:`SampleKey` (frame, epoch, position); a sample's
-augmentation comes from ``np.random.default_rng((seed, epoch, position))`` only, so the batches do
-not depend on the number of DataLoader workers (or ranks).
+Frames are read in blocks of ``block_frames`` consecutive frames (one zarr read per array per
+block) and the dataset keeps the last ``cache_blocks`` blocks, so the sampler's block-visit order
+costs one read per block visit. ``dataset[SampleKey(frame, epoch, position)]`` augments with
+``np.random.default_rng((seed, epoch, position))`` only: batches do not depend on the workers.
 """
 
 from __future__ import annotations
@@ -21,15 +13,16 @@ from __future__ import annotations
 import glob as globlib
 import math
 from collections import OrderedDict
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset
 
+from hoil_model.sampling import BlockTable, MixtureSampler, SampleKey
 from hoil_model.transforms import AugmentConfig, Sample, augment, center_on, grid_sample
 from hoilgen.errors import UserError
 from hoilgen.shards import Shard, open_shard
@@ -84,14 +77,6 @@ class DataConfig(AugmentConfig):
         return self.ratios or (1.0,) * len(self.train)
 
 
-class SampleKey(NamedTuple):
-    """What the sampler hands the dataset: a frame and where it sits in an epoch (seeds augmentation)."""
-
-    frame: int
-    epoch: int
-    position: int
-
-
 def resolve_shards(entry: str | Path) -> list[Path]:
     """The shards an entry names: a shard folder, a folder holding shards (searched recursively), or a glob."""
     text = str(entry)
@@ -113,15 +98,6 @@ def _shards_under(path: Path) -> list[Path]:
     for child in sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")):
         found.extend(_shards_under(child))
     return found
-
-
-@dataclass(frozen=True)
-class BlockTable:
-    """Blocks of consecutive frames: first global frame (B,), length (B,), mixture dataset (B,)."""
-
-    first: np.ndarray
-    length: np.ndarray
-    dataset: np.ndarray
 
 
 class ShardDataset(Dataset):
@@ -262,93 +238,6 @@ class ShardDataset(Dataset):
         return sample
 
 
-def epoch_order(blocks: BlockTable, frame_dataset: np.ndarray, ratios: Sequence[float], seed: int, epoch: int,
-                buffer_blocks: int) -> np.ndarray:
-    """The global frames of one shuffled epoch (see the module docstring for the ratio rule).
-
-    Block visits (a whole block ⌊r⌋ times, plus one partial visit per block holding the extra
-    frames) are shuffled, grouped ``buffer_blocks`` at a time, and frames shuffled within a group.
-    """
-    rng = np.random.default_rng([seed & 0xFFFFFFFFFFFFFFFF, epoch])
-    ratios = np.asarray(ratios, dtype=np.float64)
-    whole = np.floor(ratios).astype(np.int64)
-    full_blocks = np.repeat(np.arange(len(blocks.first)), whole[blocks.dataset])
-    extra = []
-    for d, r in enumerate(ratios):
-        frames = np.flatnonzero(frame_dataset == d)
-        k = int(round((r - whole[d]) * len(frames)))
-        if k:
-            extra.append(rng.choice(frames, k, replace=False))
-    chosen = np.sort(np.concatenate(extra)) if extra else np.zeros(0, np.int64)
-    chosen_block = np.searchsorted(blocks.first, chosen, side="right") - 1
-    partial_blocks, partial_start, partial_len = np.unique(chosen_block, return_index=True, return_counts=True)
-
-    n_full = len(full_blocks)
-    visit_len = np.concatenate([blocks.length[full_blocks], partial_len]).astype(np.int64)
-    visits = rng.permutation(len(visit_len))
-    lengths = visit_len[visits]
-    owner = np.repeat(np.arange(len(visits)), lengths)  # rank of each output frame's visit
-    offset = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    visit = visits[owner]
-    is_full = visit < n_full
-    frames = np.empty(len(visit), np.int64)
-    frames[is_full] = blocks.first[full_blocks[visit[is_full]]] + offset[is_full]
-    part = visit[~is_full] - n_full
-    frames[~is_full] = chosen[partial_start[part] + offset[~is_full]]
-    buffer = owner // buffer_blocks
-    return frames[np.lexsort((rng.random(len(frames)), buffer))]
-
-
-class MixtureSampler(Sampler):
-    """Yields :class:`SampleKey`s of one epoch for one rank; call ``set_epoch`` before each epoch.
-
-    Training (``shuffle``): the seeded :func:`epoch_order`, cut into ``world_size`` equal
-    contiguous slices (the remainder of fewer than ``world_size`` frames is dropped). Evaluation:
-    every frame once, in order, contiguous slices per rank (uneven allowed).
-    """
-
-    def __init__(self, dataset: ShardDataset, ratios: Sequence[float] | None = None, *, seed: int = 0,
-                 shuffle: bool = True, buffer_blocks: int = 8, rank: int = 0, world_size: int = 1) -> None:
-        ratios = tuple(ratios) if ratios is not None else (1.0,) * dataset.n_datasets
-        if len(ratios) != dataset.n_datasets:
-            raise UserError(f"{len(ratios)} mixture ratios for {dataset.n_datasets} datasets")
-        if not 0 <= rank < world_size:
-            raise ValueError(f"rank {rank} is not in a world of {world_size}")
-        self.ratios, self.seed, self.shuffle, self.buffer_blocks = ratios, seed, shuffle, buffer_blocks
-        self.rank, self.world_size = rank, world_size
-        self.epoch = 0
-        self._blocks = dataset.block_table()
-        self._frame_dataset = dataset.frame_datasets()
-        frames_per = np.bincount(self._frame_dataset, minlength=dataset.n_datasets)
-        whole = np.floor(ratios)
-        self.epoch_frames = int(sum(w * f + round((r - w) * f) for r, w, f in zip(ratios, whole, frames_per)))
-        if not shuffle:
-            self.epoch_frames = len(self._frame_dataset)
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
-
-    def _bounds(self) -> tuple[int, int]:
-        if self.shuffle:
-            per = self.epoch_frames // self.world_size
-            return self.rank * per, (self.rank + 1) * per
-        edges = np.linspace(0, self.epoch_frames, self.world_size + 1).round().astype(int)
-        return int(edges[self.rank]), int(edges[self.rank + 1])
-
-    def __len__(self) -> int:
-        start, stop = self._bounds()
-        return stop - start
-
-    def __iter__(self) -> Iterator[SampleKey]:
-        start, stop = self._bounds()
-        if self.shuffle:
-            order = epoch_order(self._blocks, self._frame_dataset, self.ratios, self.seed, self.epoch, self.buffer_blocks)
-        else:
-            order = np.arange(self.epoch_frames)
-        for position in range(start, stop):
-            yield SampleKey(int(order[position]), self.epoch, position)
-
-
 def collate(samples: Sequence[Sample]) -> dict[str, torch.Tensor]:
     """Flat point batch per the data ↔ model contract (``coord``, ``grid_coord``, ``feat``, ``offset`` …)."""
     counts = np.array([len(s["coord"]) for s in samples], dtype=np.int64)
@@ -364,7 +253,7 @@ def collate(samples: Sequence[Sample]) -> dict[str, torch.Tensor]:
         "grid_coord": cat("grid_coord", torch.int64),
         "feat": cat("feat", torch.float32),
         "offset": torch.from_numpy(np.cumsum(counts)),
-        "batch": torch.repeat_interleave(torch.arange(len(samples)), torch.from_numpy(counts)),
+        "batch": torch.from_numpy(np.repeat(np.arange(len(samples), dtype=np.int64), counts)),
         "part": cat("part", torch.int64),
         "contact": cat("contact", torch.int64),
         "keypoints": stack("keypoints", torch.float32),

@@ -5,9 +5,8 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from hoil_model.data import (
-    DataConfig, MixtureSampler, SampleKey, ShardDataset, collate, epoch_order, make_loader, resolve_shards,
-)
+from hoil_model.data import DataConfig, ShardDataset, collate, make_loader, resolve_shards
+from hoil_model.sampling import MixtureSampler, SampleKey
 from hoilgen.errors import UserError
 from hoilgen.shards import open_shard
 from tests.helpers.shards import write_shard
@@ -105,42 +104,6 @@ def test_dataloader_batches_do_not_depend_on_the_worker_count(shards):
         assert all(torch.equal(x[k], y[k]) for k in x)
 
 
-def test_mixture_ratios_are_realised_in_expectation(shards):
-    _, a, b = shards
-    ds = ShardDataset([[a], [b]], _config(), train=True)
-    ratios = (1.5, 0.25)
-    sampler = MixtureSampler(ds, ratios, seed=0, buffer_blocks=3)
-    assert len(sampler) == 40 + 20 + 6
-    visits = np.zeros(len(ds))
-    epochs = 300
-    for epoch in range(epochs):
-        sampler.set_epoch(epoch)
-        counts = np.bincount([k.frame for k in sampler], minlength=len(ds))
-        assert set(counts[:40]) <= {1, 2} and counts[:40].sum() == 60
-        assert set(counts[40:]) <= {0, 1} and counts[40:].sum() == 6
-        visits += counts
-    mean = visits / epochs
-    assert mean[:40].mean() == pytest.approx(1.5) and mean[40:].mean() == pytest.approx(0.25)
-    assert np.abs(mean[:40] - 1.5).max() < 0.15 and np.abs(mean[40:] - 0.25).max() < 0.12  # every frame, not just on average
-    whole = MixtureSampler(ds, (3.0, 0.0), seed=0)
-    assert np.array_equal(np.bincount([k.frame for k in whole], minlength=len(ds)), [3] * 40 + [0] * 24)
-
-
-def test_epoch_order_is_seeded_and_shuffles_blocks_then_frames_in_a_buffer(shards):
-    _, a, b = shards
-    ds = ShardDataset([[a], [b]], _config(), train=True)
-    blocks, fd = ds.block_table(), ds.frame_datasets()
-    one = epoch_order(blocks, fd, (1.0, 1.0), seed=1, epoch=0, buffer_blocks=2)
-    assert np.array_equal(one, epoch_order(blocks, fd, (1.0, 1.0), seed=1, epoch=0, buffer_blocks=2))
-    assert not np.array_equal(one, epoch_order(blocks, fd, (1.0, 1.0), seed=1, epoch=1, buffer_blocks=2))
-    assert sorted(one.tolist()) == list(range(64))
-    block_of = np.searchsorted(blocks.first, one, side="right") - 1
-    # 8 blocks of 8 frames: every buffer of 2 block visits is 16 frames drawn from exactly 2 blocks
-    buffers = [block_of[k:k + 16] for k in range(0, 64, 16)]
-    assert all(len(set(buf.tolist())) == 2 for buf in buffers)
-    assert any((np.diff(one[k:k + 16]) < 0).any() for k in range(0, 64, 16))  # frames shuffled inside
-
-
 def test_sampler_and_cache_read_each_block_once_per_visit(shards):
     _, a, b = shards
     ds = ShardDataset([[a], [b]], _config(buffer_blocks=3, cache_blocks=3), train=True)
@@ -154,17 +117,6 @@ def test_sampler_and_cache_read_each_block_once_per_visit(shards):
     for key in sampler:
         twice.raw_sample(key.frame)
     assert n_blocks < twice.block_reads <= 2 * n_blocks
-
-
-def test_ranks_split_one_epoch_without_overlap(shards):
-    _, a, b = shards
-    ds = ShardDataset([[a], [b]], _config(), train=True)
-    solo = list(MixtureSampler(ds, seed=3))
-    ranks = [list(MixtureSampler(ds, seed=3, rank=r, world_size=3)) for r in range(3)]
-    assert all(len(r) == 64 // 3 for r in ranks)
-    assert sum(ranks, []) == solo[: 3 * (64 // 3)]
-    evals = [list(MixtureSampler(ds, shuffle=False, rank=r, world_size=3)) for r in range(3)]
-    assert [k.frame for k in sum(evals, [])] == list(range(64))
 
 
 def test_dataset_pickles_without_open_shards(shards):
