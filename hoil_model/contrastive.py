@@ -52,6 +52,11 @@ def _at_least_float32(z: Tensor) -> Tensor:
     return z if z.dtype == torch.float64 else z.float()
 
 
+def _full_precision(z: Tensor) -> torch.autocast:
+    """A context that keeps autocast from lowering the similarity matmuls back to half precision."""
+    return torch.autocast(z.device.type, enabled=False)
+
+
 def supcon_from_similarity(sim: Tensor, positive: Tensor, allowed: Tensor, scale: float = 1.0) -> Tensor:
     """SupCon from anchor-key logits ``sim`` (N, M): ``positive`` ⊆ ``allowed`` (N, M) bool masks.
 
@@ -75,7 +80,8 @@ def supcon_loss(z: Tensor, positive: Tensor, tau: float = 0.07, tau_base: float 
     """SupCon of embeddings ``z`` (N, D) under a positive mask (N, N); the diagonal is ignored."""
     z = _at_least_float32(z)
     not_self = ~torch.eye(len(z), dtype=torch.bool, device=z.device)
-    return supcon_from_similarity(z @ z.T / tau, positive, not_self, tau / tau_base)
+    with _full_precision(z):
+        return supcon_from_similarity(z @ z.T / tau, positive, not_self, tau / tau_base)
 
 
 def same_label(labels: Tensor) -> Tensor:
@@ -185,7 +191,8 @@ class TargetedSupCon(nn.Module):
         allowed = torch.ones(n, n + len(class_targets), dtype=torch.bool, device=z.device)
         allowed[:, :n] &= ~torch.eye(n, dtype=torch.bool, device=z.device)
         positive = torch.cat([same_label(labels), F.one_hot(labels, len(class_targets)).bool()], dim=1)
-        return supcon_from_similarity(z @ keys.T / self.tau, positive, allowed, self.tau / self.tau_base)
+        with _full_precision(z):
+            return supcon_from_similarity(z @ keys.T / self.tau, positive, allowed, self.tau / self.tau_base)
 
 
 def water_fill_cap(counts: np.ndarray, max_per_class: int, max_total: int) -> int:

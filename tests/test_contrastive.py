@@ -211,3 +211,14 @@ def test_hoicl_subsample_stream_is_seeded_per_step():
     first = [a(z, part, contact)["hmlc"].item() for _ in range(2)]
     assert first == [b(z, part, contact)["hmlc"].item() for _ in range(2)]
     assert first[0] != first[1]  # a new subsample on the next training step
+
+
+def test_supcon_stays_in_full_precision_under_autocast():
+    z = _z(16, seed=7).float()
+    labels = torch.arange(16) % 3
+    ref = supcon_loss(z, same_label(labels))
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        low = supcon_loss(z.bfloat16(), same_label(labels))
+    assert low.dtype == torch.float32
+    assert low.item() == pytest.approx(supcon_loss(z.bfloat16().float(), same_label(labels)).item(), rel=1e-6)
+    assert abs(low.item() - ref.item()) < 0.05

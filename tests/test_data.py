@@ -8,7 +8,7 @@ from torch.utils.data import DataLoader
 from hoil_model.data import DataConfig, ShardDataset, collate, make_loader, resolve_shards
 from hoil_model.sampling import MixtureSampler, SampleKey
 from hoilgen.errors import UserError
-from hoilgen.shards import open_shard
+from hoilgen.shards import open_shard, validate_shard
 from tests.helpers.shards import write_shard
 
 QUIET = dict(object_removal=0.0, flip=0.0, rotate=False, scale_min=1.0, scale_max=1.0, jitter_sigma=0.0)
@@ -26,6 +26,16 @@ def _config(**kw) -> DataConfig:
     base = dict(block_frames=8, buffer_blocks=3, cache_blocks=3, batch_size=4, workers=0)
     base.update(kw)
     return DataConfig(**base)
+
+
+def test_helper_shards_are_valid_and_reproducible(shards, tmp_path):
+    _, a, b = shards
+    assert validate_shard(a) == [] and validate_shard(b) == []
+    again = write_shard(tmp_path / "again.zarr", n_frames=40, dataset="behave", seed=1, intensity=True)
+    first, second = open_shard(a).frames(0, 40), open_shard(again).frames(0, 40)
+    assert all(np.array_equal(first[k], second[k]) for k in first)
+    parts = np.bincount(first["part"], minlength=26)
+    assert (parts > 0).all() and ((first["contact"] == 1) & (first["part"] < 24)).any()
 
 
 def test_eval_samples_are_the_stored_frame_centred_and_grid_sampled(shards):
