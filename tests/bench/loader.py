@@ -5,7 +5,8 @@ A realistic shard (2,000 frames × ~1,000 points, the writer's default chunking)
 - raw block reads: ``Shard.frames`` over consecutive 256-frame blocks (the loader's read pattern);
 - raw per-frame reads in random order: ``Shard.frame(i)`` (what a naive shuffled loader would do);
 - the training DataLoader (mixture sampler, block cache, all train transforms, collation, batch 64)
-  with 0 and 2 worker processes, one full epoch each; and the evaluation loader with 0 workers.
+  with 0 and 2 worker processes, one full epoch each (rates after the first batch; the time to the
+  first batch, worker start-up included, is reported apart); and the evaluation loader.
 """
 
 from __future__ import annotations
@@ -22,14 +23,19 @@ from hoilgen.shards import open_shard
 from tests.helpers.shards import write_shard
 
 
-def _loader_rate(config: DataConfig, train: bool) -> tuple[float, int]:
+def _loader_rate(config: DataConfig, train: bool) -> tuple[float, float, int]:
+    """(frames/s after the first batch, seconds to the first batch, points per frame) over one epoch."""
     loader = make_loader(config, train=train)
     start = time.perf_counter()
-    frames = points = 0
-    for batch in loader:
+    iterator = iter(loader)
+    first = next(iterator)
+    ready = time.perf_counter()
+    frames, points = 0, len(first["coord"])
+    for batch in iterator:
         frames += len(batch["offset"])
         points += len(batch["coord"])
-    return frames / (time.perf_counter() - start), points // max(frames, 1)
+    rate = frames / (time.perf_counter() - ready)
+    return rate, ready - start, points // (frames + len(first["offset"]))
 
 
 def run(quick: bool) -> dict:
@@ -55,9 +61,9 @@ def run(quick: bool) -> dict:
 
         base = dict(train=(str(path),), val=(str(path),), batch_size=64, block_frames=256, buffer_blocks=4,
                     cache_blocks=8)
-        train0, points = _loader_rate(DataConfig(workers=0, **base), train=True)
-        train2, _ = _loader_rate(DataConfig(workers=2, **base), train=True)
-        eval0, _ = _loader_rate(DataConfig(workers=0, **base), train=False)
+        train0, first0, points = _loader_rate(DataConfig(workers=0, **base), train=True)
+        train2, first2, _ = _loader_rate(DataConfig(workers=2, **base), train=True)
+        eval0, _, _ = _loader_rate(DataConfig(workers=0, **base), train=False)
         return {
             "frames": shard.n_frames,
             "stored_points_per_frame": round(shard.n_points / shard.n_frames),
@@ -69,6 +75,8 @@ def run(quick: bool) -> dict:
             "train_loader_frames_per_s_workers0": round(train0, 1),
             "train_loader_frames_per_s_workers2": round(train2, 1),
             "eval_loader_frames_per_s_workers0": round(eval0, 1),
+            "first_batch_s_workers0": round(first0, 3),
+            "first_batch_s_workers2": round(first2, 3),
             "train_workers2_vs_workers0": round(train2 / train0, 2),
             "train_loader_vs_raw_block_read": round(train0 / block_rate, 3),
         }
