@@ -249,19 +249,21 @@ def resample_motion(pose: np.ndarray, transl: np.ndarray, source_fps: float, tar
 
 @dataclass(frozen=True, eq=False)
 class NativeFrame:
-    """A release's native frame: a fixed native-to-world transform where the release fixes the
-    ground, else the prior "up" that starts the per-sequence ground estimate (None: the body's)."""
+    """What a release fixes about its native frame.
 
-    to_world: np.ndarray | None = None
+    ``rotation`` (4x4) turns native axes into world axes where the release says which way is up;
+    ``ground_known`` adds that its ground is then the plane z = 0 (else the floor height is fitted
+    per sequence along that up). Without a rotation the whole ground plane is fitted per sequence,
+    starting from ``up`` (a camera's -y) or, lacking that, the body's own upright direction.
+    """
+
+    rotation: np.ndarray | None = None
+    ground_known: bool = False
     up: np.ndarray | None = None
 
-    @property
-    def ground_known(self) -> bool:
-        return self.to_world is not None
 
-
-Z_UP_GROUND = NativeFrame(to_world=np.eye(4))  # OMOMO, AMASS
-Y_UP_GROUND = NativeFrame(to_world=Y_UP_TO_Z_UP)  # HODome
+Y_UP_GROUND = NativeFrame(rotation=Y_UP_TO_Z_UP, ground_known=True)  # HODome: ground-aligned, y up
+Z_UP_FLOOR = NativeFrame(rotation=np.eye(4))  # OMOMO, AMASS: z up, the floor height fitted
 Y_DOWN_CAMERA = NativeFrame(up=CAMERA_UP)  # BEHAVE (Kinect k1), InterCap (camera 1)
 UP_FROM_BODY = NativeFrame()  # CHAIRS
 
@@ -276,9 +278,9 @@ class Motion:
 
     ``pose`` is the family's absolute full axis-angle pose (hand PCA and hand means resolved).
     ``object_pose`` maps the template into the native frame (NaN rows: no fit in that frame);
-    ``part_poses`` (T, K, 4, 4) move an articulated template's parts first. ``rest_pelvis`` is
-    where the release says the pelvis sits relative to ``transl`` at zero pose (OMOMO stores it);
-    it lets the open body follow the root without the family's model file.
+    ``part_poses`` (T, K, 4, 4) move an articulated template's parts first. ``rest_pelvis`` ((3,)
+    or (T, 3)) is where the pelvis sits relative to ``transl`` at zero pose, when the reader knows
+    it (OMOMO stores it; CHAIRS computes it to place its chairs); the open body follows it.
     """
 
     subject: str
@@ -372,6 +374,20 @@ class RenderBody:
 
         return np.asarray(sample_betas(rng(self.seed, self.dataset, subject, stream="open-body-shape")), dtype=np.float64).reshape(-1)
 
+    def rest_pelvis(self, family: str, gender: str, betas: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
+        """Where the release's pelvis sits relative to its ``transl`` at zero pose, (T, 3) for betas (T, B).
+
+        ``known`` if the release states it, else the user's model at those betas, else (open
+        body, no file of the family) :data:`NOMINAL_REST_PELVIS`.
+        """
+        betas = np.atleast_2d(np.asarray(betas, dtype=np.float64))
+        if known is not None:
+            return np.broadcast_to(np.asarray(known, dtype=np.float64), (len(betas), 3))
+        if self.is_open:
+            return np.broadcast_to(np.asarray(NOMINAL_REST_PELVIS[family], dtype=np.float64), (len(betas), 3))
+        model = self._models[gender]
+        return model.rest_joints(betas[:, : model.num_betas])[:, 0]
+
     def retarget(self, motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(pose (T, 72), betas (T, B), transl (T, 3)) of the open body following ``motion``."""
         from hoilgen.body.pose import to_smpl_pose
@@ -379,8 +395,8 @@ class RenderBody:
         pose72 = to_smpl_pose(motion.pose, motion.family).astype(np.float64)
         betas = self.open_betas(motion.subject)
         open_pelvis = self._open.rest_joints(betas[None, : self._open.num_betas])[0, 0]
-        release_pelvis = NOMINAL_REST_PELVIS[motion.family] if motion.rest_pelvis is None else motion.rest_pelvis
-        transl = motion.transl + (np.asarray(release_pelvis, dtype=np.float64) - open_pelvis)
+        release_pelvis = self.rest_pelvis(motion.family, motion.gender, motion.betas, motion.rest_pelvis)
+        transl = motion.transl + (release_pelvis - open_pelvis)
         return pose72, np.repeat(betas[None], len(motion), axis=0), transl
 
 
@@ -425,21 +441,26 @@ def _support_rows(n: int) -> np.ndarray:
 def _place(motion: Motion, body: RenderBody, native: NativeFrame, posable: _Posable) -> tuple[np.ndarray, np.ndarray]:
     """(to_world, translations) of a sequence: the world placement and the (possibly shifted) transl.
 
-    A fixed native frame keeps the release's translations, except that the open body (other limb
-    lengths) is shifted along the native up so its feet rest on the ground again. Otherwise the
-    ground is fitted to the rendered body's lowest foot points, repeatedly: each pass takes the
+    A known ground keeps the release's translations, except that the open body (other limb
+    lengths) is shifted along the up so its feet rest on that ground again. A known up with an
+    unknown floor height puts the rendered body's support level at z = 0. Otherwise the ground
+    plane is fitted to the rendered body's lowest foot points, repeatedly: each pass takes the
     lowest points along the previous pass's up (which foot vertex is lowest depends on it).
     """
     model = body.model(motion.gender)
     feet = foot_vertices(model, posable, _support_rows(len(motion)))
-    if native.ground_known:
-        to_world = np.asarray(native.to_world, dtype=np.float64)
-        if not body.is_open:
-            return to_world, posable.transl
-        up = to_world[2, :3]
-        heights = lowest_points(feet, up) @ up + to_world[2, 3]
-        ground = fit_ground(np.outer(heights, [0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]), max_tilt_deg=0.0)
-        return to_world, posable.transl - ground.height * up
+    if native.rotation is not None:
+        rotation = np.asarray(native.rotation, dtype=np.float64)
+        up = rotation[2, :3]
+        if native.ground_known and not body.is_open:
+            return rotation, posable.transl
+        heights = lowest_points(feet, up) @ up + rotation[2, 3]
+        floor = fit_ground(np.outer(heights, [0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]), min_spread=np.inf).height
+        if native.ground_known:  # the open body's feet back onto the release's ground
+            return rotation, posable.transl - floor * up
+        to_world = rotation.copy()
+        to_world[2, 3] -= floor
+        return to_world, posable.transl
     ground = Ground(up=_prior_up(native, motion.pose[:, :3]), height=0.0)
     for _ in range(GROUND_PASSES):
         fitted = fit_ground(lowest_points(feet, ground.up), ground.up)

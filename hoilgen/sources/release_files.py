@@ -93,6 +93,20 @@ def load_npy(path: Path) -> np.ndarray:
         return npy_from_stream(f, str(path))
 
 
+def open_npy(path: Path) -> np.ndarray:
+    """A ``.npy`` array memory-mapped read-only (rows are read when indexed); object arrays are
+    loaded whole through the restricted unpickler instead."""
+    require_file(path, "array file")
+    try:
+        return np.load(path, mmap_mode="r", allow_pickle=False)
+    except ValueError as exc:
+        if "allow_pickle" not in str(exc) and "object" not in str(exc):
+            raise UserError(f"cannot read array {path}: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"cannot read array {path}: {exc}") from None
+    return load_npy(path)
+
+
 def load_npz(path: Path, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
     """Arrays of an ``.npz`` (all, or ``keys``), object arrays through the restricted unpickler."""
     require_file(path, "npz file")

@@ -274,3 +274,259 @@ def write_intercap(root: Path, models: Path, rng: np.random.Generator, sequences
             sub, gender, "smplx", absolute, betas.astype(np.float64), transl.astype(np.float64), up, height,
             np.arange(n) / 30.0, name, None, expression=expression.astype(np.float64), extra={"posed_object": posed})
     return truths
+
+
+# ---------------------------------------------------------------------------------------------
+# HODome
+
+
+def write_hodome(root: Path, models: Path, rng: np.random.Generator, sequences: dict[str, int], first_frame: int = 5) -> dict[str, Truth]:
+    """A HODome tree (``smplx/``, ``object/``, ``scaned_object/``); ``sequences`` maps ids
+    (``subject01_desk``) to frame counts. Ground-aligned, y up, ground y = 0."""
+    model = load_body_model(models, gender="neutral", family="smplx")
+    truths = {}
+    for seq_id, n in sequences.items():
+        obj = seq_id.split("_")[-1]
+        folder = root / "scaned_object" / obj
+        folder.mkdir(parents=True, exist_ok=True)
+        mesh = box_mesh(offset=(0.1, 0.4, -0.3))
+        mesh.export(folder / f"{obj}_face1000.obj")
+        expression = rng.normal(0.0, 0.5, (n, 10))
+        pose, betas, transl = walking_motion(model, rng, n, Y_UP, fps=60.0, expression=expression)
+        frame_ids = np.arange(first_frame, first_frame + n)
+        obj_pose = random_object_poses(rng, transl)
+        (root / "smplx").mkdir(parents=True, exist_ok=True)
+        np.savez(root / "smplx" / f"{seq_id}.npz", frame_ids=frame_ids, betas=betas, expression=expression,
+                 global_orient=pose[:, :3], body_pose=pose[:, 3:66], jaw_pose=pose[:, 66:69], leye_pose=pose[:, 69:72],
+                 reye_pose=pose[:, 72:75], left_hand_pose=pose[:, 75:120], right_hand_pose=pose[:, 120:165], transl=transl)
+        (root / "object").mkdir(parents=True, exist_ok=True)
+        np.savez(root / "object" / f"{seq_id}.npz", object_R=obj_pose[:, :3, :3], object_T=obj_pose[:, :3, 3])
+        template = trimesh.load(folder / f"{obj}_face1000.obj", process=False).vertices
+        posed = np.einsum("tij,vj->tvi", obj_pose[:, :3, :3], template - template.mean(axis=0)) + obj_pose[:, None, :3, 3]
+        up, height = native_ground(Y_UP)
+        truths[seq_id] = Truth(seq_id.split("_")[0], "neutral", "smplx", pose, betas, transl, up, height, frame_ids / 60.0,
+                               obj, obj_pose, expression=expression, extra={"posed_object": posed, "frame_ids": frame_ids})
+    return truths
+
+
+# ---------------------------------------------------------------------------------------------
+# OMOMO: joblib files, written here in joblib's own byte format (no joblib needed)
+
+
+class _JoblibPickler(pickle._Pickler):  # the pure-Python pickler, so arrays can be intercepted
+    """Writes what ``joblib.dump`` writes: each array as a ``joblib.numpy_pickle.NumpyArrayWrapper``
+    object followed by one padding-length byte, 0xff padding to 16-byte alignment, the raw bytes."""
+
+    def save(self, obj, save_persistent_id=True):
+        if type(obj) is not np.ndarray or obj.dtype.hasobject:
+            return super().save(obj, save_persistent_id)
+        order = "F" if obj.flags.f_contiguous and not obj.flags.c_contiguous else "C"
+        self.write(pickle.GLOBAL + b"joblib.numpy_pickle\nNumpyArrayWrapper\n" + pickle.EMPTY_TUPLE + pickle.NEWOBJ)
+        super().save({"subclass": np.ndarray, "shape": obj.shape, "order": order, "dtype": obj.dtype,
+                      "allow_mmap": True, "numpy_array_alignment_bytes": 16})
+        self.write(pickle.BUILD)
+        self.framer.commit_frame(force=True)
+        position = self._file.tell() + 1
+        padding = 16 - position % 16
+        self._file.write(bytes([padding]) + b"\xff" * padding)
+        self._file.write(obj.tobytes(order="F" if order == "F" else "C"))
+
+
+def dump_joblib(value, path: Path, protocol: int = 4) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        pickler = _JoblibPickler(f, protocol=protocol)
+        pickler._file = f
+        pickler.dump(value)
+    return path
+
+
+def write_omomo(root: Path, models: Path, rng: np.random.Generator, sequences: dict[str, int], floor: float = 0.05,
+                writer=dump_joblib) -> dict[str, Truth]:
+    """An OMOMO tree under ``root/data``; ``sequences`` maps ``sub<N>_<object>_<take>`` to frame
+    counts. z up, the floor ``floor`` metres above z = 0. Sequences of ``sub1``.. alternate in the
+    train and test files; ``vacuum`` sequences are two-part (``obj_bottom_*``)."""
+    data = root / "data"
+    (data / "captured_objects").mkdir(parents=True, exist_ok=True)
+    files: dict[str, dict] = {"train": {}, "test": {}}
+    truths = {}
+    ground_to_native = Z_UP.copy()
+    ground_to_native[2, 3] = floor
+    for k, (seq_id, n) in enumerate(sequences.items()):
+        subject, obj = seq_id.split("_")[:2]
+        gender = "female" if int(subject[3:]) % 2 == 0 else "male"
+        model = load_body_model(models, gender=gender, family="smplx")
+        pose, betas, transl = walking_motion(model, rng, n, ground_to_native, hands=False)
+        betas16 = np.concatenate([betas[:1], rng.normal(0.0, 1.0, (1, 6))], axis=1)
+        j0 = model.rest_joints(betas[:1])[0, 0]
+        names = {"": box_mesh(offset=(0.0, 0.2, 0.5))} if obj != "vacuum" else {
+            "_top": box_mesh(extents=(0.1, 0.1, 0.8), offset=(0.0, 0.0, 0.6)), "_bottom": box_mesh(extents=(0.3, 0.2, 0.1))}
+        record = {"seq_name": seq_id, "betas": betas16, "gender": gender, "trans": transl, "root_orient": pose[:, :3],
+                  "pose_body": pose[:, 3:66], "trans2joint": -j0, "rest_offsets": np.zeros((24, 3)), "obj_com_pos": transl}
+        posed = []
+        for suffix, mesh in names.items():
+            mesh.export(data / "captured_objects" / f"{obj}_cleaned_simplified{suffix}.obj")
+            scale = rng.uniform(0.8, 1.2, n)
+            obj_pose = random_object_poses(rng, transl, scale)
+            prefix = "obj_bottom" if suffix == "_bottom" else "obj"
+            record[f"{prefix}_rot"] = obj_pose[:, :3, :3] / scale[:, None, None]
+            record[f"{prefix}_trans"] = obj_pose[:, :3, 3:4]
+            record[f"{prefix}_scale"] = scale
+            v = trimesh.load(data / "captured_objects" / f"{obj}_cleaned_simplified{suffix}.obj", process=False).vertices
+            posed.append(np.einsum("tij,vj->tvi", obj_pose[:, :3, :3], v) + obj_pose[:, None, :3, 3])
+        files["train" if k % 2 == 0 else "test"][len(files["train" if k % 2 == 0 else "test"])] = record
+        up, height = native_ground(ground_to_native)
+        truths[seq_id] = Truth(subject, gender, "smplx", pose, np.repeat(betas16, n, axis=0), transl, up, height,
+                               np.arange(n) / 30.0, obj, extra={"posed_object": np.concatenate(posed, axis=1), "trans2joint": -j0})
+    for split, content in files.items():
+        if content:
+            writer(content, data / f"{split}_diffusion_manip_seq_joints24.p")
+    return truths
+
+
+# ---------------------------------------------------------------------------------------------
+# AMASS
+
+
+def write_amass(root: Path, models: Path, rng: np.random.Generator, sequences: dict[str, tuple[int, float]],
+                floor: float = -0.03) -> dict[str, Truth]:
+    """AMASS SMPL+H ``.npz`` files; ``sequences`` maps relative paths (``CMU/01/01_01_poses``) to
+    (frames, mocap_framerate). z up, the floor ``floor`` metres off z = 0. A ``shape.npz`` per
+    subject folder (to be skipped) is written too."""
+    ground_to_native = Z_UP.copy()
+    ground_to_native[2, 3] = floor
+    truths = {}
+    for seq_id, (n, rate) in sequences.items():
+        gender = "female" if "female" in seq_id else "male"
+        model = load_body_model(models, gender=gender, family="smplh")
+        pose, betas, transl = walking_motion(model, rng, n, ground_to_native, fps=rate)
+        path = root / f"{seq_id}.npz"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, poses=pose, trans=transl, betas=betas[0], gender=np.array(gender), mocap_framerate=np.array(rate),
+                 dmpls=np.zeros((n, 8)))
+        np.savez(path.parent / "shape.npz", betas=betas[0], gender=np.array(gender))
+        up, height = native_ground(ground_to_native)
+        truths[seq_id] = Truth(seq_id.rsplit("/", 1)[0], gender, "smplh", pose, betas, transl, up, height, np.arange(n) / rate)
+    return truths
+
+
+# ---------------------------------------------------------------------------------------------
+# CHAIRS
+
+
+CHAIR_PARTS = ("chair_head", "chair_back", "chair_arm_left", "chair_arm_right", "chair_seat", "chair_base", "footrest")
+
+
+def euler_xyz_scipy(angles: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("xyz", np.asarray(angles).reshape(-1, 3)).as_matrix().reshape(np.shape(angles)[:-1] + (3, 3))
+
+
+def write_chairs(root: Path, models: Path, rng: np.random.Generator, sequences: dict[str, tuple[int, int]],
+                 articulated: bool = True, cameras: int = 2, meta: str = "info") -> dict[str, Truth]:
+    """A CHAIRS tree (``AHOI_Data/DATA_FOLDER`` arrays, ``AHOI_Data/AHOI_ROOT/Metas``); ``sequences``
+    maps capture ids (``0001``) to (frames, object id). Every frame is stored once per camera
+    (shuffled rows); frames are numbered 0, 5, 10, ... Chairs have random boxes for parts, the
+    head and footrest missing. ``meta`` ``info`` writes object_info.npy, ``pkl`` object_meta.pkl
+    (the same dict), ``meshes`` Meshes_wt/<id>/<part>.obj plus a per-id object_meta.pkl.
+
+    Truth ``extra["posed_object"]`` is the posed chair (parts in template order) as the release's
+    viewer computes it with scipy: pelvis = [R_orient Ry(pi) | J0 + transl], part p = pelvis E_p."""
+    base = root / "AHOI_Data"
+    model = load_body_model(models, gender="male", family="smplx")
+    with np.load(models / "smplx" / "SMPLX_MALE.npz") as f:
+        hands_mean = np.concatenate([f["hands_meanl"], f["hands_meanr"]])
+    object_ids = sorted({o for _, o in sequences.values()})
+    present = [p for p in range(7) if CHAIR_PARTS[p] not in ("chair_head", "footrest")]
+    parts = {}
+    for oid in object_ids:
+        for p in present:
+            mesh = box_mesh(extents=rng.uniform(0.05, 0.5, 3), offset=rng.uniform(-0.1, 0.1, 3), subdivisions=0)
+            parts[oid, p] = (np.asarray(mesh.vertices), np.asarray(mesh.faces), rng.uniform(-0.4, 0.4, 3))
+    rows = {k: [] for k in ("human_pose", "human_betas", "human_orient", "human_transl", "object_id", "img_name",
+                            "object_rotation", "object_location", "object_root_rotation", "object_root_location")}
+    truths = {}
+    for seq, (n, oid) in sequences.items():
+        pose, betas, transl = walking_motion(model, rng, n, ODD_FRAME, hands=False,
+                                             overrides=((slice(75, 165), hands_mean),))
+        rot = rng.normal(0.0, 0.5, (n, 7, 3))
+        loc = rng.normal(0.0, 0.5, (n, 7, 3))
+        rot[:, [0, 6]] = np.nan  # absent parts are NaN in the release
+        root_rot, root_loc = rng.normal(0.0, 0.5, (n, 3)), rng.normal(0.0, 0.5, (n, 3))
+        j0 = model.rest_joints(betas)[:, 0]
+        pelvis = np.zeros((n, 4, 4))
+        pelvis[:, :3, :3] = axis_angle_to_matrix(pose[:, :3]) @ euler_xyz_scipy(np.array([0.0, np.pi, 0.0]))
+        pelvis[:, :3, 3] = j0 + transl
+        pelvis[:, 3, 3] = 1
+        posed = []
+        for p in present:
+            v, _, shift = parts[oid, p]
+            if articulated:
+                part = np.zeros((n, 4, 4))
+                part[:, :3, :3] = euler_xyz_scipy(rot[:, p])
+                part[:, :3, 3] = loc[:, p]
+                part[:, 3, 3] = 1
+                m = pelvis @ part
+                posed.append(np.einsum("tij,vj->tvi", m[:, :3, :3], v) + m[:, None, :3, 3])
+            else:
+                r = euler_xyz_scipy(root_rot)
+                m = pelvis[:, :3, :3] @ r
+                t = np.einsum("tij,tj->ti", pelvis[:, :3, :3], root_loc) + pelvis[:, :3, 3]
+                posed.append(np.einsum("tij,vj->tvi", m, v + shift) + t[:, None])
+        frame_numbers = 5 * np.arange(n)
+        for i in range(n):
+            for cam in range(1, cameras + 1):
+                rows["human_pose"].append(pose[i, 3:66])
+                rows["human_betas"].append(betas[i])
+                rows["human_orient"].append(pose[i, :3])
+                rows["human_transl"].append(transl[i])
+                rows["object_id"].append(oid)
+                name = f"{seq}/{cam}/{frame_numbers[i]:04d}.png" if cam % 2 else f"rgb_{seq}_{cam}_{frame_numbers[i]:04d}.jpg"
+                rows["img_name"].append(name)
+                rows["object_rotation"].append(rot[i])
+                rows["object_location"].append(loc[i])
+                rows["object_root_rotation"].append(root_rot[i])
+                rows["object_root_location"].append(root_loc[i])
+        up, height = native_ground(ODD_FRAME)
+        truths[seq] = Truth(seq, "male", "smplx", pose, betas, transl, up, height, frame_numbers / 30.0, f"chair_{oid:03d}",
+                            extra={"posed_object": np.concatenate(posed, axis=1), "frame_numbers": frame_numbers})
+    order = rng.permutation(len(rows["img_name"]))
+    data = base / "DATA_FOLDER"
+    data.mkdir(parents=True, exist_ok=True)
+    for key, values in rows.items():
+        if not articulated and key in ("object_rotation", "object_location"):
+            continue
+        array = np.array(values)[order]
+        np.save(data / f"{key}.npy", array.astype(np.float32) if array.dtype.kind == "f" else array)
+    metas = base / "AHOI_ROOT" / "Metas"
+    metas.mkdir(parents=True, exist_ok=True)
+    vmax = max(len(v) for v, _, _ in parts.values())
+    fmax = max(len(f) for _, f, _ in parts.values())
+    info = {"object_ids": np.array(object_ids), "vertices": np.zeros((len(object_ids), 7, vmax, 4)),
+            "faces": np.zeros((len(object_ids), 7, fmax, 3), dtype=np.int64), "vertex_len": np.zeros((len(object_ids), 7), dtype=np.int64),
+            "face_len": np.zeros((len(object_ids), 7), dtype=np.int64), "init_shift": np.zeros((len(object_ids), 7, 3))}
+    for (oid, p), (v, f, shift) in parts.items():
+        i = object_ids.index(oid)
+        info["vertices"][i, p, : len(v)] = np.concatenate([v, np.ones((len(v), 1))], axis=1)
+        info["faces"][i, p, : len(f)] = f
+        info["vertex_len"][i, p], info["face_len"][i, p] = len(v), len(f)
+        info["init_shift"][i, p] = shift
+    if meta == "info":
+        np.save(metas / "object_info.npy", info, allow_pickle=True)
+    elif meta == "pkl":
+        dump_pickle(metas / "object_meta.pkl", info)
+    else:
+        per_id = {}
+        for (oid, p), (v, f, shift) in parts.items():
+            folder = base / "AHOI_ROOT" / "Meshes_wt" / str(oid)
+            folder.mkdir(parents=True, exist_ok=True)
+            trimesh.Trimesh(v, f, process=False).export(folder / f"{CHAIR_PARTS[p]}.obj")
+            per_id.setdefault(str(oid), {"init_shift": {}})["init_shift"][CHAIR_PARTS[p]] = shift
+        dump_pickle(metas / "object_meta.pkl", per_id)
+    # the truth as the reader must give it (float32 rounding of the stored arrays)
+    for seq, truth in truths.items():
+        for name in ("pose", "betas", "transl"):
+            setattr(truth, name, getattr(truth, name).astype(np.float32).astype(np.float64))
+        truth.pose[:, 75:] = hands_mean
+    return truths

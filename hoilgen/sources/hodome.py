@@ -1,0 +1,154 @@
+"""HODome / NeuralDome (Zhang et al., CVPR 2023): SMPL-X and object tracks in a ground-aligned dome.
+
+The current release (NeuralDome toolbox) ships per sequence ``smplx/<seq>.npz`` -- ``frame_ids``,
+``betas``, ``expression``, ``global_orient``, ``body_pose``, ``jaw_pose``, ``leye_pose``,
+``reye_pose``, ``left_hand_pose`` / ``right_hand_pose`` (45 values each), ``transl`` -- fitted with
+the neutral SMPL-X model, full hand poses and flat hands (``use_pca=False, flat_hand_mean=True``),
+so the values are the absolute pose; and ``object/<seq>.npz`` with ``object_R`` (T, 3, 3) and
+``object_T`` (T, 3) for the mean-centred template ``scaned_object/<obj>/<obj>_face1000.obj``:
+``v = (v_file - mean) @ R.T + T``. Sequence names are ``subjectNN_<object>``. The world is
+ground-aligned with y up and the ground at y = 0; frames run at 60 fps.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hoilgen.errors import UserError
+from hoilgen.objects import TemplateCache, load_mesh
+from hoilgen.sources.base import SequenceRef
+from hoilgen.sources.common import Y_UP_GROUND, Motion, RenderBody, Selection, rigid, sequence_frames
+from hoilgen.sources.frame import Frame, ObjectTemplate
+from hoilgen.sources.release_files import load_npz, npz_shapes, require_dir
+
+NAME = "hodome"
+FPS = 60.0
+ROOT_LAYOUT = """\
+HODome (NeuralDome) release folder (--root):
+  smplx/<subjectNN_object>.npz        SMPL-X fits (frame_ids, betas, expression, global_orient, body_pose,
+                                      jaw/leye/reye_pose, left/right_hand_pose, transl)
+  object/<subjectNN_object>.npz       object_R, object_T per frame
+  scaned_object/<object>/<object>_face1000.obj   object templates
+Body: neutral SMPL-X; --body-model DIR holding smplx/SMPLX_NEUTRAL.npz, or 'open'."""
+POSE_PARTS = (("global_orient", 0, 3), ("body_pose", 3, 63), ("jaw_pose", 66, 3), ("leye_pose", 69, 3),
+              ("reye_pose", 72, 3), ("left_hand_pose", 75, 45), ("right_hand_pose", 120, 45))
+
+
+@dataclass(frozen=True)
+class _Sequence:
+    id: str
+    subject: str
+    object: str
+    n_frames: int
+
+
+class HodomeSource:
+    """The HODome release under ``root`` as a :class:`~hoilgen.sources.base.Source`."""
+
+    name = NAME
+    kind = "real"
+
+    def __init__(
+        self,
+        root: str | os.PathLike[str],
+        body_model: str | os.PathLike[str] = "open",
+        *,
+        subjects: Iterable[str] | str | None = None,
+        sequences: Iterable[str] | str | None = None,
+        every: int = 1,
+        seed: int = 0,
+        fps: float = FPS,
+    ) -> None:
+        self._root = require_dir(Path(root).expanduser(), "HODome root")
+        self._smplx = require_dir(self._root / "smplx", "HODome SMPL-X fits (smplx/<seq>.npz)")
+        self._objects = self._root / "object"
+        self._scans = self._root / "scaned_object"
+        self._selection = Selection.of(subjects, sequences, every)
+        self._fps = float(fps)
+        items = []
+        for path in sorted(self._smplx.glob("*.npz")):
+            shapes = npz_shapes(path)
+            if "global_orient" not in shapes or "transl" not in shapes:
+                raise UserError(f"hodome: {path} is not an SMPL-X fit file (no global_orient / transl)")
+            seq_id = path.stem
+            subject = seq_id.split("_")[0]
+            items.append((subject, seq_id, _Sequence(seq_id, subject, seq_id.split("_")[-1], shapes["global_orient"][0])))
+        if not items:
+            raise UserError(f"hodome: no <sequence>.npz files in {self._smplx}")
+        self._sequences = {s.id: s for s in self._selection.apply(NAME, items)}
+        self.fps = self._fps / self._selection.every
+        self._body = RenderBody(body_model, "smplx", ("neutral",), NAME, seed)
+        self._templates = TemplateCache()
+
+    def sequences(self) -> list[SequenceRef]:
+        return [SequenceRef(NAME, s.id, self._selection.count(s.n_frames), self.fps) for s in self._sequences.values()]
+
+    def frames(self, ref: SequenceRef) -> Iterator[Frame]:
+        seq = self._sequences.get(ref.sequence)
+        if seq is None:
+            raise UserError(f"hodome: no sequence {ref.sequence!r} in {self._root}")
+        return sequence_frames(NAME, seq.id, self._motion(seq), self._body, Y_UP_GROUND, self._selection.every)
+
+    def template(self, name: str) -> ObjectTemplate:
+        path = self._template_path(name)
+        return self._templates.load(path, name, name, center=load_mesh(path).vertices.mean(axis=0))
+
+    def _template_path(self, name: str) -> Path:
+        path = self._scans / name / f"{name}_face1000.obj"
+        if not path.is_file():
+            raise UserError(f"hodome: object template {name} not found: expected {path}")
+        return path
+
+    def _motion(self, seq: _Sequence) -> Motion:
+        path = self._smplx / f"{seq.id}.npz"
+        data = load_npz(path)
+        n = seq.n_frames
+        pose = np.zeros((n, 165))
+        for key, start, width in POSE_PARTS:
+            if key in data:
+                value = np.asarray(data[key], dtype=np.float64).reshape(n, -1)
+                if value.shape[1] != width:
+                    raise UserError(f"hodome: {key} in {path} has {value.shape[1]} values per frame, expected {width}")
+                pose[:, start : start + width] = value
+        frame_ids = np.asarray(data.get("frame_ids", np.arange(n))).reshape(-1).astype(np.int64)
+        object_pose = self._object_pose(seq, frame_ids)
+        return Motion(
+            subject=seq.subject,
+            family="smplx",
+            gender="neutral",
+            pose=self._body.absolute_pose("neutral", pose, flat_hand_mean=True),
+            betas=np.asarray(data.get("betas", np.zeros((n, 10))), dtype=np.float64).reshape(n, -1),
+            transl=np.asarray(data["transl"], dtype=np.float64).reshape(n, 3),
+            times=frame_ids / self._fps,
+            rows=frame_ids,
+            expression=np.asarray(data["expression"], dtype=np.float64).reshape(n, -1) if "expression" in data else None,
+            object=seq.object if object_pose is not None else None,
+            object_pose=object_pose,
+        )
+
+    def _object_pose(self, seq: _Sequence, frame_ids: np.ndarray) -> np.ndarray | None:
+        """Template-to-native 4x4s of the sequence's object (NaN where untracked), or None without a track."""
+        path = self._objects / f"{seq.id}.npz"
+        if not path.is_file():
+            return None
+        data = load_npz(path, ["object_R", "object_T", "frame_ids"])
+        if "object_R" not in data or "object_T" not in data:
+            raise UserError(f"hodome: {path} lacks object_R / object_T")
+        rot = np.asarray(data["object_R"], dtype=np.float64).reshape(-1, 3, 3)
+        trans = np.asarray(data["object_T"], dtype=np.float64).reshape(-1, 3)
+        if "frame_ids" in data and len(data["frame_ids"]) == len(rot):
+            where = {int(f): i for i, f in enumerate(np.asarray(data["frame_ids"]).reshape(-1))}
+            rows = np.array([where.get(int(f), -1) for f in frame_ids])
+        elif len(rot) == len(frame_ids):
+            rows = np.arange(len(rot))
+        else:
+            raise UserError(f"hodome: {path} has {len(rot)} object poses for {len(frame_ids)} body frames")
+        poses = np.full((len(frame_ids), 4, 4), np.nan)
+        valid = rows >= 0
+        poses[valid] = rigid(rot[rows[valid]], trans[rows[valid]])
+        return poses
