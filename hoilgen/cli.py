@@ -55,6 +55,59 @@ def validate_command(paths: list[Path] = typer.Argument(..., help="shard directo
         raise typer.Exit(2)
 
 
+# --- body: info, preview, export (library: hoilgen.body) -----------------------------------------
+
+body_app = console.make_app("body", "Inspect, preview and export the body model.")
+app.add_typer(body_app, name="body")
+_MODEL_HELP = "'open' (the built-in open body), a SMPL/SMPL-H/SMPL-X .pkl/.npz file, or a folder of them"
+_POSE_HELP = "named pose: tpose, apose, sit, walk"
+
+
+@body_app.command("info")
+def body_info_command(
+    model: str = typer.Option("open", "--model", help=_MODEL_HELP),
+    gender: str = typer.Option("neutral", "--gender", help="neutral, male or female"),
+    family: str = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)"),
+) -> None:
+    """Show a body model: family, vertices, faces, joints, betas, licence."""
+    from hoilgen.body import load_body_model
+
+    for label, text in load_body_model(model, gender, family).summary().items():
+        print(f"{label + ':':<18}{text}")
+
+
+@body_app.command("preview")
+def body_preview_command(
+    out: Path = typer.Option(..., "--out", help="PNG file to write"),
+    model: str = typer.Option("open", "--model", help=_MODEL_HELP),
+    gender: str = typer.Option("neutral", "--gender", help="neutral, male or female"),
+    family: str = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)"),
+    pose: str = typer.Option("tpose", "--pose", help=_POSE_HELP),
+    betas: str = typer.Option("", "--betas", help="comma-separated shape coefficients, e.g. '1.5,-0.5'"),
+) -> None:
+    """Draw the posed body, coloured by part with its joints, front and side views, into a PNG."""
+    from hoilgen.body import load_body_model, preview
+
+    posed = preview.pose_body(load_body_model(model, gender, family), pose, preview.parse_betas(betas))
+    print(f"wrote {preview.write_png(posed, out)}")
+
+
+@body_app.command("export")
+def body_export_command(
+    out: Path = typer.Option(..., "--out", help="PLY file to write"),
+    model: str = typer.Option("open", "--model", help=_MODEL_HELP),
+    gender: str = typer.Option("neutral", "--gender", help="neutral, male or female"),
+    family: str = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)"),
+    pose: str = typer.Option("tpose", "--pose", help=_POSE_HELP),
+    betas: str = typer.Option("", "--betas", help="comma-separated shape coefficients, e.g. '1.5,-0.5'"),
+) -> None:
+    """Write the posed body as a PLY mesh coloured by part (vertex and face colours, part ids)."""
+    from hoilgen.body import load_body_model, preview
+
+    posed = preview.pose_body(load_body_model(model, gender, family), pose, preview.parse_betas(betas))
+    print(f"wrote {preview.write_ply(posed, out)}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``hoilgen`` console script."""
     console.run(app, "hoilgen", argv)
