@@ -132,6 +132,12 @@ def test_zero_pose_correctives_are_detected(tmp_path):
     assert load_body_model(write_model_file(tmp_path / "p.npz", "smpl", rng)).has_pose_correctives
 
 
+def test_integral_float_faces_are_accepted(tmp_path):
+    arrays = random_model("smpl", np.random.default_rng(16))
+    model = load_body_model(write_npz(tmp_path / "m.npz", {**arrays, "f": arrays["f"].astype(np.float32)}))
+    np.testing.assert_array_equal(model.faces, arrays["f"])
+
+
 def test_root_parent_may_be_minus_one(tmp_path):
     arrays = random_model("smpl", np.random.default_rng(11))
     arrays["kintree_table"] = arrays["kintree_table"].copy()
@@ -154,7 +160,7 @@ BROKEN = [
     ("kintree_table", lambda a: np.where(np.arange(a.size).reshape(a.shape) == 5, 4294967295, a), "one root"),
     ("kintree_table", lambda a: np.where(np.arange(a.size).reshape(a.shape) == 1, 4, a), "not a tree"),
     ("f", lambda a: a.astype(np.int64) + 100000, "vertex indices"),
-    ("f", lambda a: a.astype(np.float64), "vertex indices"),
+    ("f", lambda a: a.astype(np.float64) + 0.5, "vertex indices"),
     ("shapedirs", lambda a: a[:, :2], "shapedirs has shape"),
     ("posedirs", lambda a: a[:, :, :100], "posedirs has shape"),
     ("hands_componentsl", lambda a: a[:, :44], "hands_componentsl has shape"),

@@ -182,6 +182,8 @@ def check_model(raw: dict[str, Any], path: Path, source: str, gender: str, famil
     if family is not None and family != detected:
         raise UserError(f"{path} is an {detected} model ({n_joints} joints), not {family}")
     faces = get.numbers("f", (None, 3))
+    if np.issubdtype(faces.dtype, np.floating) and np.array_equal(faces, np.round(faces)):
+        faces = faces.astype(np.int64)  # some converted files store indices as floats
     if not np.issubdtype(faces.dtype, np.integer) or faces.size == 0 or faces.min() < 0 or faces.max() >= n_vertices:
         raise UserError(f"{path}: f must hold integer vertex indices in [0, {n_vertices})")
     shapedirs = get.floats("shapedirs", (n_vertices, 3, None), allow_2d=True)

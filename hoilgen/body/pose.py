@@ -245,33 +245,7 @@ def from_smpl_pose(pose72: np.ndarray, family: str) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # Anatomical joint limits
 
-# Per SMPL joint, (min, max) in degrees of each component (x, y, z) of the joint's local
-# rotation vector, in the rest frame (x = body left, y = up, z = forward). For a rotation about
-# a single local axis the component is the anatomical angle itself. Signs: for segments that
-# point down (legs) +x swings them backward; for segments that point up (spine, neck, head)
-# +x bends forward; for the left arm (along +x) +z raises it and -y swings it forward; the right
-# side mirrors (x kept, y and z negated).
-#
-# Ranges are the active ranges of motion of the AAOS tables (American Academy of Orthopaedic
-# Surgeons, "Joint Motion: Method of Measuring and Recording", 1965; the same values are in
-# Norkin & White, "Measurement of Joint Motion: A Guide to Goniometry", 5th ed., 2016):
-#   hip: flexion 120, extension 30, abduction 45, adduction 30, internal/external rotation 45
-#   knee: flexion 0-135 (passive about 150, used here so deep squats stay reachable)
-#   ankle: dorsiflexion 20, plantar flexion 50, inversion 35, eversion 15
-#   great toe MTP: flexion 45, extension 70
-#   thoracolumbar spine: flexion 80, extension 25, lateral flexion 35, rotation 45,
-#     spread over SMPL's three spine joints (30 / 10 / 15 / 15 each, slightly generous)
-#   cervical spine: flexion 45, extension 45, lateral flexion 45, rotation 60, split between
-#     neck and head
-#   shoulder girdle (collar): elevation 30, depression 10, protraction 20, retraction 15
-#   shoulder (from the T-pose, which is 90 deg of abduction): abduction to 180 (+90),
-#     adduction to the side and 10 across (-100), horizontal adduction 130, horizontal
-#     abduction 45, internal rotation 70 / external 90 (taken as 90 both ways)
-#   elbow: flexion 150, extension 0; forearm pronation / supination 80 each on the elbow's
-#     long axis, the wrist adding 30 of twist
-#   wrist: flexion 80, extension 70, radial deviation 20, ulnar deviation 30
-#   fingers as one SMPL hand joint (MCP): flexion 90, hyperextension 45, spread 20
-# The pelvis carries the global orientation and is not limited.
+# Per SMPL joint: (min, max) degrees of the x, y, z components; sources and signs in joint_limits().
 _FREE = (-180.0, 180.0)
 _SPINE = ((-10.0, 30.0), (-15.0, 15.0), (-15.0, 15.0))
 _LEFT_LIMITS_DEG = {
@@ -301,7 +275,39 @@ def _mirror(limits: tuple) -> tuple:
 
 
 def joint_limits() -> np.ndarray:
-    """The limits as a fresh (24, 3, 2) array in radians: [joint, axis, (min, max)]."""
+    """Anatomical limits as a fresh (24, 3, 2) array in radians: [joint, axis, (min, max)].
+
+    Each entry bounds one component (x, y, z) of the joint's local rotation vector, in the
+    rest frame (x = body left, y = up, z = forward); for a rotation about a single local axis
+    the component is the anatomical angle itself. Signs: for segments that point down (legs)
+    +x swings them backward; for segments that point up (spine, neck, head) +x bends forward;
+    for the left arm (along +x) +z raises it and -y swings it forward; the right side mirrors
+    the left (x kept, y and z negated).
+
+    Ranges are the active ranges of motion of the AAOS tables (American Academy of Orthopaedic
+    Surgeons, "Joint Motion: Method of Measuring and Recording", 1965; the same values are in
+    Norkin & White, "Measurement of Joint Motion: A Guide to Goniometry", 5th ed., 2016), in
+    degrees:
+
+    - hip: flexion 120, extension 30, abduction 45, adduction 30, internal/external rotation 45
+    - knee: flexion 0-135 (passive about 150, used here so deep squats stay reachable)
+    - ankle: dorsiflexion 20, plantar flexion 50, inversion 35, eversion 15
+    - great toe MTP: flexion 45, extension 70
+    - thoracolumbar spine: flexion 80, extension 25, lateral flexion 35, rotation 45, spread
+      over SMPL's three spine joints (30 / 10 / 15 / 15 each, slightly generous)
+    - cervical spine: flexion 45, extension 45, lateral flexion 45, rotation 60, split between
+      neck and head
+    - shoulder girdle (collar): elevation 30, depression 10, protraction 20, retraction 15
+    - shoulder, from the T-pose (itself 90 of abduction): abduction to 180 (+90), adduction to
+      the side and 10 across (-100), horizontal adduction 130, horizontal abduction 45,
+      internal rotation 70 / external 90 (taken as 90 both ways)
+    - elbow: flexion 150, extension 0; forearm pronation / supination 80 each on the elbow's
+      long axis, the wrist adding 30 of twist
+    - wrist: flexion 80, extension 70, radial deviation 20, ulnar deviation 30
+    - fingers as SMPL's one hand joint (MCP): flexion 90, hyperextension 45, spread 20
+
+    The pelvis carries the global orientation and is not limited.
+    """
     table = dict(_CENTRE_LIMITS_DEG)
     for left, limits in _LEFT_LIMITS_DEG.items():
         table[left] = limits
