@@ -120,7 +120,7 @@ class CPPool(GridPool):
         part_logits = self.f_part(feat)
         contact_logits = self.f_contact(feat).squeeze(1)
         if cfg.part_guided:
-            s_part = torch.softmax(part_logits.float(), dim=1) @ self.part_weights
+            s_part = (torch.softmax(part_logits.float(), dim=1) * self.part_weights).sum(dim=1)  # float32 under autocast
             logit = logit + cfg.lambda_part * torch.log(s_part).clamp(min=LOG_FLOOR)
         if cfg.contact_aware:
             logit = logit + cfg.lambda_contact * F.logsigmoid(contact_logits.float()).clamp(min=LOG_FLOOR)

@@ -110,7 +110,7 @@ class SubMConv3d(nn.Module):
         pieces = torch.split(feat[neighbours.in_idx], sizes)
         weights = self.weight.to(feat.dtype).unbind(0)
         contrib = torch.cat([x @ w for x, w, size in zip(pieces, weights, sizes) if size])
-        out = feat.new_zeros(feat.shape[0], self.out_channels).index_add_(0, neighbours.out_idx, contrib)
+        out = contrib.new_zeros(feat.shape[0], self.out_channels).index_add_(0, neighbours.out_idx, contrib)
         if self.bias is not None:
             out = out + self.bias.to(out.dtype)
         return out

@@ -188,3 +188,18 @@ def test_paper_size_parameter_count_is_near_the_papers():
     assert counts["total"] == sum(v for k, v in counts.items() if k != "total")
     assert abs(counts["total"] - 53.02e6) / 53.02e6 < 0.10
     assert counts["ptv3.encoder"] > counts["keypoint_decoder"] > counts["cppool"] > 0
+
+
+def test_runs_under_bfloat16_autocast():
+    batch = _batch()
+    model = _model().eval()
+    with torch.no_grad():
+        reference = model(batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            low = model(batch)
+    torch.testing.assert_close(low["keypoints"].float(), reference["keypoints"], atol=0.05, rtol=0.05)
+    model.train()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        total = model.losses(model(batch), batch)["total"]
+    total.backward()
+    assert torch.isfinite(total)

@@ -1,0 +1,142 @@
+"""CPU speed and memory of the HOIL network on the CPU recipe's batch.
+
+Figures (medians over repeats): forward in eval mode (no grad), and a training step's forward +
+losses + backward, for a batch of ``data.batch_size`` synthetic person clouds of 200–2000 points;
+CPPool's forward beside PTv3 max pooling (same batch, one process, runs interleaved: a ratio);
+parameter counts of both recipes. Memory is the peak resident-set growth (``resource`` ``ru_maxrss`` delta) of a fresh
+subprocess per measurement, from after model and batch creation to after the timed runs, so it
+holds activations, gradients and allocator slack, not the weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+RECIPES = Path(__file__).resolve().parents[2] / "recipes"
+
+
+def _batch_sizes(batch_size: int, seed: int = 0) -> list[int]:
+    return [int(n) for n in np.random.default_rng(seed).integers(200, 2001, batch_size)]
+
+
+def _median_ms(fn, repeats: int) -> float:
+    fn()  # warm-up: first-call allocations, TSC assignment, kernel selection
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return round(1000 * statistics.median(times), 1)
+
+
+def _setup(quick: bool, pooling: str = "cppool"):
+    from hoil_model import build_model, load_recipe
+    from tests.helpers.point_batches import make_batch
+
+    recipe = load_recipe(RECIPES / "pretrain_cpu.toml")
+    if pooling != recipe.model.cppool.mode:
+        cppool = dataclasses.replace(recipe.model.cppool, mode=pooling)
+        recipe = dataclasses.replace(recipe, model=dataclasses.replace(recipe.model, cppool=cppool))
+    torch.manual_seed(0)
+    model = build_model(recipe)
+    batch = make_batch(np.random.default_rng(1), _batch_sizes(4 if quick else recipe.data.batch_size))
+    return model, batch
+
+
+def _forward(model, batch):
+    model.eval()
+
+    def step() -> None:
+        with torch.no_grad():
+            model(batch)
+
+    return step
+
+
+def _train_step(model, batch):
+    model.train()
+
+    def step() -> None:
+        model.zero_grad(set_to_none=True)
+        model.losses(model(batch), batch)["total"].backward()
+
+    return step
+
+
+def measure(kind: str, quick: bool) -> dict:
+    """One measurement in this fresh process: ``forward``, ``train_step`` or ``pooling_ratio``."""
+    repeats = 2 if quick else 5
+    model, batch = _setup(quick)
+    info = {"batch_size": int(batch["offset"].numel()), "points": int(batch["coord"].shape[0]),
+            "threads": torch.get_num_threads()}
+    if kind == "pooling_ratio":  # CPPool vs PTv3 max pooling, interleaved so load changes hit both alike
+        max_model, _ = _setup(quick, pooling="max")
+        steps = {"cppool": _forward(model, batch), "max": _forward(max_model, batch)}
+        for step in steps.values():
+            step()
+        times: dict[str, list[float]] = {"cppool": [], "max": []}
+        for _ in range(repeats):
+            for name, step in steps.items():
+                start = time.perf_counter()
+                step()
+                times[name].append(time.perf_counter() - start)
+        ms = {name: 1000 * statistics.median(t) for name, t in times.items()}
+        return {**info, "cppool_ms": round(ms["cppool"], 1), "max_ms": round(ms["max"], 1)}
+    step = _forward(model, batch) if kind == "forward" else _train_step(model, batch)
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    ms = _median_ms(step, repeats)
+    rss_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {**info, "ms": ms, "peak_rss_delta_mib": round((rss_after - rss_before) / 1024, 1)}
+
+
+def _in_subprocess(kind: str, quick: bool) -> dict:
+    args = [sys.executable, "-m", "tests.bench.model", "--measure", kind] + (["--quick"] if quick else [])
+    proc = subprocess.run(args, capture_output=True, text=True, check=True, cwd=RECIPES.parent)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def run(quick: bool) -> dict:
+    from hoil_model import build_model, load_recipe
+
+    forward = _in_subprocess("forward", quick)
+    ratio = _in_subprocess("pooling_ratio", quick)
+    train = _in_subprocess("train_step", quick)
+    counts = {name: build_model(load_recipe(RECIPES / f"pretrain_{name}.toml")).parameter_counts()["total"]
+              for name in ("cpu", "paper")}
+    return {
+        "recipe": "recipes/pretrain_cpu.toml",
+        "batch_size": forward["batch_size"],
+        "points": forward["points"],
+        "threads": forward["threads"],
+        "forward_ms": forward["ms"],
+        "forward_peak_rss_delta_mib": forward["peak_rss_delta_mib"],
+        "forward_cppool_ms_side_by_side": ratio["cppool_ms"],
+        "forward_max_pooling_ms_side_by_side": ratio["max_ms"],
+        "cppool_over_max_forward": round(ratio["cppool_ms"] / ratio["max_ms"], 2),
+        "train_step_ms": train["ms"],
+        "train_step_peak_rss_delta_mib": train["peak_rss_delta_mib"],
+        "train_points_per_s": round(train["points"] / (train["ms"] / 1000)),
+        "params_cpu_recipe": counts["cpu"],
+        "params_paper_recipe": counts["paper"],
+        "params_paper_reported": 53_020_000,
+        "memory_note": "peak RSS growth of a fresh process during the timed runs (ru_maxrss delta)",
+    }
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(prog="python -m tests.bench.model")
+    parser.add_argument("--measure", choices=("forward", "train_step", "pooling_ratio"), required=True)
+    parser.add_argument("--quick", action="store_true")
+    cli = parser.parse_args()
+    print(json.dumps(measure(cli.measure, cli.quick)))
