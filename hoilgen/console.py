@@ -33,7 +33,8 @@ def run(app: typer.Typer, prog_name: str, argv: list[str] | None = None) -> None
     """Run ``app``; usage errors and :class:`UserError` become ``prog: error: ...`` and exit 2."""
     try:
         rc = app(args=argv, prog_name=prog_name, standalone_mode=False)
-    except click_exceptions.NoArgsIsHelpError:
+    except click_exceptions.NoArgsIsHelpError as exc:
+        print(exc.format_message())
         sys.exit(0)
     except click_exceptions.ClickException as exc:
         print(f"{prog_name}: error: {exc.format_message()}", file=sys.stderr)
