@@ -5,6 +5,7 @@ Shared by the ``hoilgen`` and ``hoil`` console scripts; holds no command logic.
 
 from __future__ import annotations
 
+import os
 import sys
 
 import typer
@@ -42,6 +43,9 @@ def run(app: typer.Typer, prog_name: str, argv: list[str] | None = None) -> None
     except UserError as exc:
         print(f"{prog_name}: error: {exc}", file=sys.stderr)
         sys.exit(2)
+    except BrokenPipeError:  # output piped into e.g. `head`, which closed early
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(1)
     except (typer.Abort, KeyboardInterrupt):
         print(f"{prog_name}: interrupted", file=sys.stderr)
         sys.exit(130)
