@@ -33,20 +33,25 @@ def make_app(name: str, help: str) -> typer.Typer:
 def run(app: typer.Typer, prog_name: str, argv: list[str] | None = None) -> None:
     """Run ``app``; usage errors and :class:`UserError` become ``prog: error: ...`` and exit 2."""
     try:
-        rc = app(args=argv, prog_name=prog_name, standalone_mode=False)
-    except click_exceptions.NoArgsIsHelpError as exc:
-        print(exc.format_message())
-        sys.exit(0)
-    except click_exceptions.ClickException as exc:
-        print(f"{prog_name}: error: {exc.format_message()}", file=sys.stderr)
-        sys.exit(2)
-    except UserError as exc:
-        print(f"{prog_name}: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        sys.exit(_run(app, prog_name, argv))
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         sys.exit(1)
+
+
+def _run(app: typer.Typer, prog_name: str, argv: list[str] | None) -> int:
+    try:
+        rc = app(args=argv, prog_name=prog_name, standalone_mode=False)
+    except click_exceptions.NoArgsIsHelpError as exc:
+        print(exc.format_message())
+        return 0
+    except click_exceptions.ClickException as exc:
+        print(f"{prog_name}: error: {exc.format_message()}", file=sys.stderr)
+        return 2
+    except UserError as exc:
+        print(f"{prog_name}: error: {exc}", file=sys.stderr)
+        return 2
     except (typer.Abort, KeyboardInterrupt):
         print(f"{prog_name}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    sys.exit(rc if isinstance(rc, int) else 0)
+        return 130
+    return rc if isinstance(rc, int) else 0
