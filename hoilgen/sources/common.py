@@ -314,7 +314,7 @@ class Motion:
 # a release does not store the pelvis offset and no model file of the family is at hand.
 NOMINAL_REST_PELVIS = {"smpl": (0.0, -0.22, 0.03), "smplh": (0.0, -0.22, 0.03), "smplx": (0.0, -0.35, 0.01)}
 FOOT_PARTS = (7, 8, 10, 11)  # SMPL parts of the ankles and feet
-MAX_SUPPORT_FRAMES = 240  # frames posed to find a sequence's ground
+MAX_SUPPORT_FRAMES = 120  # frames posed to find a sequence's ground, evenly spaced
 GROUND_PASSES = 6  # ground fits at most, until the up direction moves less than 0.05 degrees
 
 
@@ -337,6 +337,7 @@ class RenderBody:
         self.seed = int(seed)
         self.is_open = str(body_model) == "open"
         self._models = {}
+        self._shape_stats = None
         if self.is_open:
             self._open = load_body_model("open")
         else:
@@ -367,12 +368,17 @@ class RenderBody:
             return pose
         return self._models[gender].absolute_pose(pose, left_hand_pca=left_pca, right_hand_pca=right_pca, flat_hand_mean=flat_hand_mean)
 
-    def open_betas(self, subject: str) -> np.ndarray:
-        """The open body's shape for ``subject``: the same for every sequence of that subject."""
-        from hoilgen.body.shapes import sample_betas
+    def open_betas(self, subject: str, gender: str) -> np.ndarray:
+        """The open body's shape for ``subject`` (of that sex when known): one per subject, the
+        same in every sequence and every run (its seed comes from the subject id)."""
+        from hoilgen.body.shapes import load_shape_statistics, sample_betas
         from hoilgen.seeding import rng
 
-        return np.asarray(sample_betas(rng(self.seed, self.dataset, subject, stream="open-body-shape")), dtype=np.float64).reshape(-1)
+        if self._shape_stats is None:
+            self._shape_stats = load_shape_statistics(self._open.path)
+        sex = gender if gender in ("male", "female") else None
+        stream = rng(self.seed, self.dataset, subject, stream="open-body-shape")
+        return np.asarray(sample_betas(stream, 1, sex=sex, stats=self._shape_stats), dtype=np.float64).reshape(-1)
 
     def rest_pelvis(self, family: str, gender: str, betas: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
         """Where the release's pelvis sits relative to its ``transl`` at zero pose, (T, 3) for betas (T, B).
@@ -393,7 +399,7 @@ class RenderBody:
         from hoilgen.body.pose import to_smpl_pose
 
         pose72 = to_smpl_pose(motion.pose, motion.family).astype(np.float64)
-        betas = self.open_betas(motion.subject)
+        betas = self.open_betas(motion.subject, motion.gender)
         open_pelvis = self._open.rest_joints(betas[None, : self._open.num_betas])[0, 0]
         release_pelvis = self.rest_pelvis(motion.family, motion.gender, motion.betas, motion.rest_pelvis)
         transl = motion.transl + (release_pelvis - open_pelvis)
@@ -424,8 +430,9 @@ def foot_vertices(model: Any, body: _Posable, rows: np.ndarray) -> np.ndarray:
     if body.expression is not None and model.num_expression:
         expression = body.expression[rows, : model.num_expression]
     with np.errstate(invalid="ignore", over="ignore"):
-        out = model.forward(body.pose[rows], body.betas[rows, : model.num_betas], body.transl[rows], expression=expression)
-    return out.vertices[:, feet]
+        out = model.forward(body.pose[rows], body.betas[rows, : model.num_betas], body.transl[rows],
+                            expression=expression, dtype=np.float32)  # sub-millimetre, twice as fast
+    return out.vertices[:, feet].astype(np.float64)
 
 
 def lowest_points(vertices: np.ndarray, up: np.ndarray) -> np.ndarray:

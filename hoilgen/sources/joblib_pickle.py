@@ -192,7 +192,7 @@ def load(path: str | os.PathLike[str], lazy: bool = False) -> Any:
         return _Unpickler(stream, str(p), lazy=lazy and is_file).load()
     except UserError:
         raise
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError) as exc:
+    except Exception as exc:  # anything a corrupt or hostile stream raises while loading
         raise UserError(f"{p}: not a readable joblib/pickle data file ({exc})") from None
     finally:
         stream.close()

@@ -51,7 +51,7 @@ def load_pickle(path: Path) -> Any:
         with open(path, "rb") as f:
             return restricted_load(f, str(path))
     except UserError as exc:
-        if "joblib" not in str(exc):
+        if "joblib.numpy_pickle" not in str(exc):  # a joblib-written file: read it as one
             raise
     except OSError as exc:
         raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
