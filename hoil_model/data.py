@@ -184,10 +184,8 @@ class ShardDataset(Dataset):
         if shard is None:
             shard = self._shards[s] = open_shard(self.paths[s])
         start = b * self.config.block_frames
-        raw = shard.frames(start, min(start + self.config.block_frames, shard.n_frames))
-        block = {k: raw[k] for k in _BLOCK_KEYS}
-        if "intensity" in self.config.features:
-            block["intensity"] = raw["intensity"]
+        keys = _BLOCK_KEYS + (("intensity",) if "intensity" in self.config.features else ())
+        block = shard.frames(start, min(start + self.config.block_frames, shard.n_frames), keys=keys)
         self.block_reads += 1
         self._cache[key] = block
         while len(self._cache) > self.config.cache_blocks:

@@ -426,19 +426,30 @@ class Shard:
     def __len__(self) -> int:
         return self.n_frames
 
-    def points(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """Point arrays ``[start, stop)`` (point indices), one read per array."""
+    def points(self, start: int, stop: int, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+        """Point arrays ``[start, stop)`` (point indices), one read per array; ``keys`` limits which."""
         start, stop = _check_range(start, stop, self.n_points, "point")
-        return {k: self._arrays[k][start:stop] for k in self.point_keys}
+        return {k: self._arrays[k][start:stop] for k in self._select(self.point_keys, keys)}
 
-    def frames(self, start: int, stop: int) -> dict[str, np.ndarray]:
+    def frames(self, start: int, stop: int, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
         """Frames ``[start, stop)``: their frame arrays, their points (concatenated) and ``offsets`` (relative,
-        ``stop - start + 1`` values from 0). One read per array for the whole block."""
+        ``stop - start + 1`` values from 0). One read per array for the whole block; ``keys`` (point and frame
+        array names) limits which arrays are read, e.g. to what a training loader needs."""
         start, stop = _check_range(start, stop, self.n_frames, "frame")
-        block = self.points(int(self.offsets[start]), int(self.offsets[stop]))
-        block.update({k: self._arrays[k][start:stop] for k in FRAME_KEYS})
+        keys = None if keys is None else set(keys)
+        block = self.points(int(self.offsets[start]), int(self.offsets[stop]), keys)
+        block.update({k: self._arrays[k][start:stop] for k in self._select(FRAME_KEYS, keys)})
         block["offsets"] = self.offsets[start:stop + 1] - self.offsets[start]
         return block
+
+    def _select(self, available: tuple[str, ...], keys: set[str] | Iterable[str] | None) -> tuple[str, ...]:
+        if keys is None:
+            return available
+        keys = set(keys)
+        unknown = keys - set(self.point_keys) - set(FRAME_KEYS) - {"offsets"}
+        if unknown:
+            raise KeyError(f"{self.path} has no array(s) {sorted(unknown)}")
+        return tuple(k for k in available if k in keys)
 
     def frame(self, i: int) -> dict[str, np.ndarray]:
         """Frame ``i``: its points and its per-frame values (leading frame axis dropped)."""

@@ -326,3 +326,15 @@ def test_sensors_command_lists_presets_and_rejects_bad_names(capsys):
     assert " 64 " in hdl and "-24.56 .. +1.96" in hdl and "0.1728" in hdl and "10 Hz" in hdl and "0.9 .. 120" in hdl
     code, out, err = _cli(["sensors", "nope"], capsys)
     assert code == 2 and err.count("\n") == 1 and "unknown sensor 'nope'" in err
+
+
+def test_frames_reads_only_the_requested_arrays(tmp_path):
+    path = write_shard(tmp_path / "k.zarr", n_frames=5)
+    shard = open_shard(path)
+    block = shard.frames(1, 4, keys=("xyz", "keypoints"))
+    assert set(block) == {"xyz", "keypoints", "offsets"}
+    full = shard.frames(1, 4)
+    np.testing.assert_array_equal(block["xyz"], full["xyz"])
+    np.testing.assert_array_equal(block["keypoints"], full["keypoints"])
+    with pytest.raises(KeyError, match="no_such_array"):
+        shard.frames(0, 1, keys=("no_such_array",))
