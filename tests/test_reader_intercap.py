@@ -78,3 +78,32 @@ def test_bad_layouts(tmp_path, tree, models):
     with pytest.raises(UserError, match="SMPLX_FEMALE"):
         InterCapSource(root, model_dir(tmp_path / "m", "smplx", ("male",)))
     assert "res_1.pkl" in ROOT_LAYOUT
+
+
+def test_frames_reproduce_the_smplx_package_on_the_raw_fits(tree, models):
+    """The release's own recipe (smplx, 12 PCA components, flat_hand_mean=False) on the raw
+    res_1 values gives the same meshes as our LBS on the frames' absolute poses."""
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("smplx")
+    import dataclasses
+    import pickle
+
+    from tests.helpers.body_files import smplx_reference
+    from tests.helpers.reader_checks import world_vertices
+
+    root, truths = tree
+    source = InterCapSource(root, models, sequences="01_01_0")
+    frames = list(source.frames(source.sequences()[0]))
+    raw_path = root / "Res" / "01" / "01" / "Seg_0" / ("res_1.pkl" if (root / "Res/01/01/Seg_0/res_1.pkl").is_file() else "res_2.pkl")
+    raw = pickle.loads(raw_path.read_bytes())
+    if isinstance(raw, dict):
+        raw = [{k: np.asarray(v)[i : i + 1].reshape(1, -1) for k, v in raw.items()} for i in range(len(frames))]
+    ref = smplx_reference(models / "smplx" / "SMPLX_MALE.npz", "smplx", len(frames), use_pca=True, num_pca_comps=12, flat_hand_mean=False)
+    t = {k: torch.tensor(np.concatenate([np.asarray(r[k], dtype=np.float64).reshape(1, -1) for r in raw])) for k in (
+        "global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose", "right_hand_pose", "betas",
+        "expression", "transl")}
+    with torch.no_grad():
+        expected = ref(**t).vertices.numpy()
+    model = load_body_model(models, gender="male", family="smplx")
+    native = world_vertices([dataclasses.replace(f, to_world=np.eye(4)) for f in frames], model)
+    np.testing.assert_allclose(native, expected, atol=2e-5)

@@ -119,6 +119,7 @@ class _Unpickler(pickle._Unpickler):  # the pure-Python unpickler, so BUILD can 
         self._handle = handle
         self._path = path
         self._lazy = lazy
+        self._size = os.fstat(handle.fileno()).st_size if lazy else 0
 
     def find_class(self, module: str, name: str) -> Any:
         return restricted_class(module, name)
@@ -151,8 +152,7 @@ class _Unpickler(pickle._Unpickler):  # the pure-Python unpickler, so BUILD can 
         in_frame = frame is not None and frame.tell() < len(frame.getbuffer())
         if self._lazy and not in_frame:
             offset = self._handle.tell()
-            end = self._handle.seek(0, io.SEEK_END)
-            if offset + nbytes > end:
+            if offset + nbytes > self._size:
                 raise UserError(f"{self._path}: array data is truncated (joblib file cut short?)")
             self._handle.seek(offset + nbytes)
             return ArrayRef(self._path, offset, dtype, shape, order)
