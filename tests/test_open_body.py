@@ -205,6 +205,27 @@ def test_loads_in_smplx_and_agrees_with_plain_lbs(body):
     assert extra.shape[1] == 21 and np.isfinite(extra).all()
 
 
+def test_hoilgen_body_model_poses_it_like_plain_lbs(body):
+    from hoilgen.body import load_body_model
+
+    model = load_body_model("open")
+    assert model.num_vertices == len(body["v_template"]) and model.num_betas == 16
+    assert (model.vertex_parts == body["weights"].argmax(1)).all()
+    rng = np.random.default_rng(4)
+    betas, pose, transl = rng.normal(0, 1, (3, 16)), rng.normal(0, 0.5, (3, 72)), rng.normal(0, 1, (3, 3))
+    out = model.forward(pose, betas, transl)
+    verts, posed_joints = reference_lbs(body, betas, pose, transl)
+    assert np.abs(out.vertices - verts).max() < 1e-9 and np.abs(out.joints24 - posed_joints).max() < 1e-9
+
+
+def test_joints_stay_inside_sampled_bodies(body):
+    betas = shapes.sample_betas(np.random.default_rng(5), 4)
+    shaped = body["v_template"] + np.einsum("vck,nk->nvc", body["shapedirs"].astype(np.float64), betas)
+    for v in shaped:
+        inside = winding_numbers(v, body["f"], body["J_regressor"].astype(np.float64) @ v)
+        assert (inside > 0.9).all(), inside.round(2)
+
+
 def test_smplx_keypoint_vertex_ids_name_the_right_places(body, parts, joints):
     v = body["v_template"]
     head = v[parts == 15]
