@@ -22,7 +22,7 @@ def test_selection_patterns_and_every():
     assert sel.subjects == ("Sub0[1-3]", "Sub08") and sel.sequences == ("*box*",)
     assert sel.keeps("Sub02", "Date01_Sub02_boxlarge") and not sel.keeps("Sub04", "Date01_Sub04_boxlarge")
     assert not sel.keeps("Sub02", "Date01_Sub02_chairwood")
-    assert list(sel.frame_rows(10)) == [0, 3, 6, 9] and sel.count(10) == 4 and sel.count(9) == 3
+    assert sel.count(10) == 4 and sel.count(9) == 3 and sel.count(0) == 0
     items = [("b", "s2", 2), ("a", "s1", 1), ("b", "s3", 3)]
     assert Selection.of(subjects="b").apply("x", items) == [2, 3]
     assert Selection.of().apply("x", items) == [1, 2, 3]  # sorted by sequence id
@@ -194,3 +194,30 @@ def test_open_body_carries_chairs_in_its_own_pelvis_frame(tmp_path, open_body):
     for frame, p in zip(frames, pelvis):
         np.testing.assert_allclose(frame.object.pose[:3, 3], p, atol=1e-9)
         np.testing.assert_allclose(frame.object.pose[:3, :3], axis_angle_to_matrix(frame.body.pose[:3]) @ PELVIS_FLIP, atol=1e-12)
+
+
+def test_nan_frames_pass_through_and_an_all_nan_sequence_is_refused(tmp_path):
+    models = model_dir(tmp_path / "m", "smplx", ("neutral",))
+    write_hodome(tmp_path / "h", models, np.random.default_rng(16), {"subject01_desk": 6})
+    path = tmp_path / "h" / "smplx" / "subject01_desk.npz"
+    data = dict(np.load(path))
+    data["body_pose"][2] = np.nan  # one bad fit: still yielded (the render loop skips it), the rest placed
+    np.savez(path, **data)
+    source = HodomeSource(tmp_path / "h", models)
+    frames = list(source.frames(source.sequences()[0]))
+    assert len(frames) == 6 and np.isnan(frames[2].body.pose).any() and np.isfinite(frames[3].body.pose).all()
+    data["transl"][:] = np.nan
+    np.savez(path, **data)
+    source = HodomeSource(tmp_path / "h", models)
+    frames = list(source.frames(source.sequences()[0]))  # a known ground needs no fit
+    assert np.isnan(frames[0].body.transl).all()
+    behave = tmp_path / "b"
+    smplh = model_dir(tmp_path / "mh", "smplh", ("male",))
+    write_behave(behave, smplh, np.random.default_rng(17), {"Date01_Sub01_boxlarge_hand": 4}, release="30fps")
+    fit = behave / "behave-30fps-params-v1" / "Date01_Sub01_boxlarge_hand" / "smpl_fit_all.npz"
+    data = dict(np.load(fit))
+    data["trans"][:] = np.nan
+    np.savez(fit, **data)
+    source = BehaveSource(behave, smplh)
+    with pytest.raises(UserError, match="no usable body fit"):
+        list(source.frames(source.sequences()[0]))

@@ -114,19 +114,18 @@ class BehaveSource:
                 for d in base.iterdir():
                     if (d / "smpl_fit_all.npz").is_file():
                         found.setdefault(d.name, {}).setdefault("30fps", d)
+        if release != "auto":
+            found = {seq_id: where for seq_id, where in found.items() if release in where}
         if not found:
-            raise UserError(
-                f"behave: no sequences under {self._root}: expected sequences/<seq>/t*.000/person/fit02/person_fit.pkl "
-                f"or behave-30fps-params-v1/<seq>/smpl_fit_all.npz"
-            )
+            wanted = {"auto": "sequences/<seq>/t*.000/person/fit02/person_fit.pkl or behave-30fps-params-v1/<seq>/smpl_fit_all.npz",
+                      "frames": "sequences/<seq>/t*.000/person/fit02/person_fit.pkl",
+                      "30fps": "behave-30fps-params-v1/<seq>/smpl_fit_all.npz"}[release]
+            raise UserError(f"behave: no sequences under {self._root}: expected {wanted}")
         items = [(_subject(seq_id), seq_id, (seq_id, where)) for seq_id, where in found.items()]
         return [self._describe(seq_id, where, release) for seq_id, where in self._selection.apply(NAME, items)]
 
     def _describe(self, seq_id: str, where: dict[str, Path], release: str) -> _Sequence:
         kind = ("30fps" if "30fps" in where else "frames") if release == "auto" else release
-        if kind not in where:
-            wanted = "t*.000 frame folders" if kind == "frames" else "smpl_fit_all.npz"
-            raise UserError(f"behave: sequence {seq_id} has no {wanted} (release={release})")
         info = _info(where)
         obj = str(info.get("cat") or _object_of(seq_id))
         gender = str(info.get("gender") or "")

@@ -1,13 +1,19 @@
-"""What the dataset readers share: selection, axis conventions, the ground, resampling, safe file reads.
+"""What the dataset readers share: selection, the ground, resampling, retargeting, frame building.
 
 World (DESIGN.md): metres, right-handed, z up, the ground the plane z = 0. A reader keeps the
 dataset's body and object parameters exactly as released (native frame) and gives each frame a
-``to_world`` matrix. Where the release fixes the ground (OMOMO and AMASS: z-up, ground z = 0;
-HODome: y-up, ground y = 0) that matrix is a constant axis change. Where it does not (BEHAVE's
-Kinect colour camera and InterCap's camera 1, both y pointing down; CHAIRS' capture frame) the
-ground is estimated per sequence by :func:`fit_ground` from the lowest points of the posed body
-over the sequence, starting from the dataset's known "up" (camera -y) or, lacking one, from the
-body's own upright direction (:func:`body_up`).
+``to_world`` matrix (:class:`NativeFrame` says what a release fixes):
+
+- HODome is ground-aligned with y up: a constant axis change.
+- OMOMO and AMASS are z up, but their floors need not sit at z = 0: the floor height is fitted
+  per sequence from the body's lowest foot points.
+- BEHAVE's Kinect colour camera and InterCap's camera 1 (y down), and CHAIRS' undocumented capture
+  frame, fix neither: the whole ground plane is fitted per sequence by :func:`fit_ground` from
+  the lowest foot points of the posed body, starting from the body's own upright direction
+  (:func:`body_up`) or, where that disagrees with it, the camera's -y.
+
+Readers parse a sequence into a :class:`Motion` and hand it to :func:`sequence_frames`, which
+retargets it onto the open body when asked (:class:`RenderBody`), places it and yields frames.
 """
 
 from __future__ import annotations
@@ -52,10 +58,6 @@ class Selection:
 
     def keeps(self, subject: str, sequence: str) -> bool:
         return _matches(self.subjects, subject) and _matches(self.sequences, sequence)
-
-    def frame_rows(self, n_frames: int) -> np.ndarray:
-        """Rows of a sequence of ``n_frames`` that are rendered (0, every, 2 every, ...)."""
-        return np.arange(0, n_frames, self.every)
 
     def count(self, n_frames: int) -> int:
         return (n_frames + self.every - 1) // self.every
@@ -194,10 +196,11 @@ def body_up(global_orient: np.ndarray) -> np.ndarray:
     """
     from hoilgen.body.pose import axis_angle_to_matrix
 
-    rot = axis_angle_to_matrix(np.asarray(global_orient, dtype=np.float64).reshape(-1, 3))
-    mean = rot[:, :, 1].mean(axis=0)
+    orient = np.asarray(global_orient, dtype=np.float64).reshape(-1, 3)
+    rot = axis_angle_to_matrix(orient[np.isfinite(orient).all(axis=1)])
+    mean = rot[:, :, 1].sum(axis=0) / max(len(rot), 1)
     norm = np.linalg.norm(mean)
-    if norm < 1e-6:
+    if not norm >= 1e-6:
         raise UserError("cannot tell which way is up: the body's orientation averages out over the sequence")
     return mean / norm
 
@@ -417,7 +420,7 @@ class _Posable:
     expression: np.ndarray | None
 
 
-def foot_vertices(model: Any, body: _Posable, rows: np.ndarray) -> np.ndarray:
+def _foot_vertices(model: Any, body: _Posable, rows: np.ndarray) -> np.ndarray:
     """The posed foot vertices of the frames in ``rows``, (len(rows), Vf, 3).
 
     Feet are the SMPL ankle and foot parts of the model's vertices; a model without them (a
@@ -455,7 +458,7 @@ def _place(motion: Motion, body: RenderBody, native: NativeFrame, posable: _Posa
     lowest points along the previous pass's up (which foot vertex is lowest depends on it).
     """
     model = body.model(motion.gender)
-    feet = foot_vertices(model, posable, _support_rows(len(motion)))
+    feet = _foot_vertices(model, posable, _support_rows(len(motion)))
     if native.rotation is not None:
         rotation = np.asarray(native.rotation, dtype=np.float64)
         up = rotation[2, :3]
@@ -499,7 +502,10 @@ def sequence_frames(dataset: str, sequence: str, motion: Motion, body: RenderBod
         posable = _Posable("smpl", pose, betas, transl, None)
     else:
         posable = _Posable(motion.family, motion.pose, motion.betas, motion.transl, motion.expression)
-    to_world, transl = _place(motion, body, native, posable)
+    try:
+        to_world, transl = _place(motion, body, native, posable)
+    except ValueError:  # fit_ground found no finite support point
+        raise UserError(f"{dataset}: sequence {sequence} has no usable body fit (every frame is NaN or infinite)") from None
     for row in range(0, len(motion), every):
         obj = None
         if motion.object is not None and motion.object_pose is not None and np.isfinite(motion.object_pose[row]).all():
