@@ -203,3 +203,18 @@ def test_runs_under_bfloat16_autocast():
         total = model.losses(model(batch), batch)["total"]
     total.backward()
     assert torch.isfinite(total)
+
+
+def test_a_batch_from_the_data_pipeline_trains(tmp_path):
+    from hoil_model.data import DataConfig, make_loader
+    from tests.helpers.shards import write_shard
+
+    shard = write_shard(tmp_path / "shard.zarr", n_frames=8, points_per_frame=300)
+    loader = make_loader(DataConfig(train=(str(shard),), batch_size=4, workers=0), train=True)
+    batch = next(iter(loader))
+    model = _model().train()
+    out = model(batch)
+    assert out["keypoints"].shape == batch["keypoints"].shape
+    terms = model.losses(out, batch)
+    terms["total"].backward()
+    assert torch.isfinite(terms["total"]) and terms["seg"] > 0
