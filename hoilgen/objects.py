@@ -256,15 +256,18 @@ def signed_volume(mesh: Mesh) -> float:
 class Spot:
     """A named place where the body meets an object, in the template frame.
 
-    ``normal`` is the outward surface normal there (the side a hand, foot or pelvis comes from);
-    ``axis`` is the direction of a bar or handle that a hand closes around (None for flat spots);
-    ``part`` is the articulated part that carries the spot (None: the object's root).
+    A flat spot lies on the surface and ``normal`` is the outward surface normal there (the side
+    a hand, foot or pelvis comes from). A bar or handle that a hand closes round has an ``axis``
+    (its direction); its spot lies on the bar's centre line, ``radius`` is the bar's radius and
+    ``normal`` the side the palm comes from. ``part`` is the articulated part that carries the
+    spot (None: the object's root).
     """
 
     position: np.ndarray
     normal: np.ndarray
     axis: np.ndarray | None = None
     part: int | None = None
+    radius: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=np.float64).reshape(3))
@@ -281,6 +284,8 @@ class ObjectAsset:
 
     ``size`` is the object's documented bounding-box extent (x, y, z) in metres, at rest and with
     every articulated part in its zero pose; ``closed`` says that every shell is watertight.
+    ``design`` holds the builder's parameters where actions need them to move parts (a chair's
+    or a bicycle's geometry).
     """
 
     template: ObjectTemplate
@@ -288,6 +293,7 @@ class ObjectAsset:
     size: tuple[float, float, float]
     closed: bool = True
     notes: str = ""
+    design: object | None = None
 
     @property
     def name(self) -> str:

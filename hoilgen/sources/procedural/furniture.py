@@ -143,7 +143,7 @@ def chair(name: str, design: ChairDesign, category: str = "chair", articulated: 
         template = assemble(name, category, [(m, 0) for m, _ in pieces])
         spots = {k: Spot(s.position, s.normal, s.axis) for k, s in spots.items()}
     lo, hi = template.vertices.min(axis=0), template.vertices.max(axis=0)
-    return ObjectAsset(template, spots, tuple(float(v) for v in hi - lo), notes=f"{design}")
+    return ObjectAsset(template, spots, tuple(float(v) for v in hi - lo), design=design)
 
 
 def chair_part_poses(design: ChairDesign, recline: np.ndarray, swivel: np.ndarray, lift: np.ndarray) -> np.ndarray:
@@ -244,9 +244,9 @@ def pole_stand(name: str, category: str, height: float, foot_radius: float, top:
         pieces.append((Mesh(shade.vertices, shade.faces).transformed(flip), 0))
         reach = max(foot_radius, 0.23)
     spots = {
-        "grip_left": Spot((-pole_r, 0.0, 1.15), -X, axis=Z),
-        "grip_right": Spot((-pole_r, 0.0, 0.85), -X, axis=Z),
-        "handle": Spot((-pole_r, 0.0, 1.0), -X, axis=Z),
+        "grip_left": Spot((0.0, 0.0, 1.15), -X, axis=Z, radius=pole_r),
+        "grip_right": Spot((0.0, 0.0, 0.85), -X, axis=Z, radius=pole_r),
+        "handle": Spot((0.0, 0.0, 1.0), -X, axis=Z, radius=pole_r),
     }
     return ObjectAsset(assemble(name, category, pieces), spots, (2 * reach, 2 * reach, height))
 
@@ -262,9 +262,9 @@ def tripod(name: str = "tripod", height: float = 1.45, spread: float = 0.42) -> 
     pieces.append((tube([[0, 0, head_z], [0, 0, height - 0.09]], 0.012, 8), 0))
     pieces.append((box((0.10, 0.14, 0.09), (0, 0, height - 0.045), spacing=0.03), 0))
     spots = {
-        "grip_left": Spot((-0.035, 0.03, head_z), -X, axis=Z),
-        "grip_right": Spot((-0.035, -0.03, head_z - 0.05), -X, axis=Z),
-        "handle": Spot((-0.035, 0.0, head_z), -X, axis=Z),
+        "grip_left": Spot((0.0, 0.0, head_z + 0.10), -X, axis=Z, radius=0.012),
+        "grip_right": Spot((0.0, 0.0, head_z + 0.03), -X, axis=Z, radius=0.012),
+        "handle": Spot((0.0, 0.0, head_z + 0.06), -X, axis=Z, radius=0.012),
     }
     footprint = (1.5 * spread + 0.024, np.sqrt(3.0) * spread + 0.024)  # legs at 180 and +-60 degrees from +x
     return ObjectAsset(assemble(name, "tripod", pieces), spots, (*footprint, height))

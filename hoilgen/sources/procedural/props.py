@@ -73,7 +73,7 @@ def toolbox(name: str = "toolbox", size: Sequence[float] = (0.22, 0.45, 0.27)) -
     lid = box((d * 0.96, w * 0.98, body_h * 0.2), (0, 0, body_h * 0.9), spacing=0.05)
     arch = handle_arch((0, 0, body_h), 0.24, handle_rise, handle_r)
     spots = box_spots(d, w, body_h)
-    spots["handle"] = Spot((0.0, 0.0, body_h + handle_rise), Z, axis=Y)
+    spots["handle"] = Spot((0.0, 0.0, body_h + handle_rise), Z, axis=Y, radius=handle_r)
     return ObjectAsset(assemble(name, "toolbox", [(body, 0), (lid, 0), (arch, 0)]), spots, (d, w, h))
 
 
@@ -104,8 +104,8 @@ def suitcase(
     rails = [tube([[rail_x, sy * 0.12, h * 0.35], [rail_x, sy * 0.12, grip_z]], rail_r, sections=8) for sy in (-1, 1)]
     grip = tube([[rail_x, -0.13, grip_z], [rail_x, 0.13, grip_z]], 0.014, sections=10, spacing=0.03)
     spots = box_spots(d, w, h)
-    spots["handle"] = Spot((0.0, 0.0, h + 0.046), Z, axis=Y)
-    spots["pull"] = Spot((rail_x, 0.0, grip_z + 0.014), Z, axis=Y, part=1)
+    spots["handle"] = Spot((0.0, 0.0, h + 0.035), Z, axis=Y, radius=0.011)
+    spots["pull"] = Spot((rail_x, 0.0, grip_z), Z, axis=Y, part=1, radius=0.014)
     pieces = [(shell, 0), (top_arch, 0)] + [(w_, 0) for w_ in wheels] + [(r, 1) for r in rails] + [(grip, 1)]
     template = assemble(name, "suitcase", pieces, part_names=("case", "telescopic_handle"))
     return ObjectAsset(template, spots, (d + 0.025, w, h + 0.046), notes=f"case {d} x {w} x {h} m on its wheels")
@@ -132,7 +132,7 @@ def backpack(name: str = "backpack", size: Sequence[float] = (0.21, 0.32, 0.48))
         straps.append(tube(path, 0.008, sections=8, spacing=0.04))
     spots = box_spots(body_d, w, h)
     spots = {k: Spot(v.position + [x_back + body_d / 2, 0, 0], v.normal, v.axis) for k, v in spots.items()}
-    spots["handle"] = Spot((x_back + body_d / 4, 0.0, h + 0.048), Z, axis=Y)
+    spots["handle"] = Spot((x_back + body_d / 4, 0.0, h + 0.04), Z, axis=Y, radius=0.008)
     spots["wear"] = Spot((-d / 2, 0.0, h * 0.55), -X)
     pieces = [(body, 0), (pocket, 0), (loop, 0)] + [(strap, 0) for strap in straps]
     return ObjectAsset(assemble(name, "bag", pieces), spots, (d, w, h + 0.048))
@@ -154,7 +154,7 @@ def tote_bag(name: str = "shoppingbag", size: Sequence[float] = (0.14, 0.38, 0.6
                 [0.0, 0.02, h - 0.008], [x * 0.5, w * 0.12, h * 0.92], [x, w * 0.3, body_h - 0.01]]
         loops.append(tube(path, 0.008, sections=8, spacing=0.03))
     spots = box_spots(d, w, body_h)
-    spots["handle"] = Spot((0.0, 0.0, h), Z, axis=X)
+    spots["handle"] = Spot((0.0, 0.0, h - 0.008), Z, axis=X, radius=0.008)
     return ObjectAsset(assemble(name, category, [(body, 0)] + [(l_, 0) for l_ in loops]), spots, (d, w, h))
 
 
@@ -182,7 +182,7 @@ def rolled_mat(name: str = "yogamat", length: float = 0.61, diameter: float = 0.
     spots = {
         "grip_left": Spot((0.0, length / 2, r), Y),
         "grip_right": Spot((0.0, -length / 2, r), -Y),
-        "handle": Spot((0.0, 0.0, diameter), Z, axis=Y),
+        "handle": Spot((0.0, 0.0, r), Z, axis=Y, radius=r),
         "top": Spot((0.0, 0.0, diameter), Z),
         "push_left": Spot((-r, length / 4, r), -X),
         "push_right": Spot((-r, -length / 4, r), -X),
@@ -223,7 +223,7 @@ def bucket(name: str = "bucket") -> ObjectAsset:
     t = base.template
     template = assemble(name, "bucket", [(Mesh(t.vertices, t.faces), 0), (bail, 0)])
     spots = dict(base.spots)
-    spots["handle"] = Spot((0.0, 0.0, 0.384), Z, axis=Y)
+    spots["handle"] = Spot((0.0, 0.0, 0.38), Z, axis=Y, radius=0.004)
     return ObjectAsset(template, spots, (0.30, 0.30, 0.384))
 
 
@@ -233,7 +233,7 @@ def bottle(name: str = "bottle", height: float = 0.25, diameter: float = 0.07) -
     prof_r = [0.0, r * 0.9, r, r, r * 0.95, r * 0.45, r * 0.4, r * 0.4, 0.0]
     prof_z = [0.0, 0.0, 0.01, 0.6 * height, 0.7 * height, 0.85 * height, 0.9 * height, height, height]
     mesh = revolve(prof_r, prof_z, sections=20)
-    spots = {"handle": Spot((-r, 0.0, 0.4 * height), -X, axis=Z), "top": Spot((0.0, 0.0, height), Z)}
+    spots = {"handle": Spot((0.0, 0.0, 0.4 * height), -X, axis=Z, radius=r), "top": Spot((0.0, 0.0, height), Z)}
     return ObjectAsset(assemble(name, "bottle", [(mesh, 0)]), spots, (diameter, diameter, height))
 
 
@@ -243,7 +243,8 @@ def cup(name: str = "cup", height: float = 0.10, diameter: float = 0.085) -> Obj
     s = np.linspace(-np.pi / 2, np.pi / 2, 9)
     loop = tube(np.stack([np.zeros_like(s), diameter / 2 - 0.004 + 0.03 * np.cos(s), height / 2 + 0.03 * np.sin(s)], 1),
                 0.006, sections=8, spacing=0.02)
-    spots = {"handle": Spot((0.0, diameter / 2 + 0.032, height / 2), Y, axis=Z), "top": Spot((0.0, 0.0, height), Z)}
+    spots = {"handle": Spot((0.0, diameter / 2 + 0.026, height / 2), Y, axis=Z, radius=0.006),
+             "top": Spot((0.0, 0.0, height), Z)}
     template = assemble(name, "cup", [(Mesh(body.vertices, body.faces), 0), (loop, 0)])
     return ObjectAsset(template, spots, (diameter, diameter + 0.032, height))
 
@@ -255,7 +256,7 @@ def kettle(name: str = "kettle") -> ObjectAsset:
     arc = np.stack([-0.02 - 0.03 * (1.0 - np.cos(s)), np.zeros_like(s), 0.19 + 0.05 * np.sin(s)], axis=1)
     grip = tube(arc, 0.012, sections=10, spacing=0.02)
     spout = tube([[0.06, 0.0, 0.12], [0.1, 0.0, 0.17]], 0.012, sections=10, spacing=0.02)
-    spots = {"handle": Spot((-0.05, 0.0, 0.252), Z, axis=X), "top": Spot((0.0, 0.0, 0.2), Z)}
+    spots = {"handle": Spot((-0.05, 0.0, 0.24), Z, axis=X, radius=0.012), "top": Spot((0.0, 0.0, 0.2), Z)}
     template = assemble(name, "kettle", [(body, 0), (grip, 0), (spout, 0)])
     return ObjectAsset(template, spots, (0.20, 0.16, 0.25))
 
@@ -312,7 +313,7 @@ def dumbbell(name: str = "dumbbell", length: float = 0.36, plate_diameter: float
     bar = cylinder(0.015, length, sections=12, spacing=0.05).transformed(transform(along_y, (0, -length / 2, r)))
     plate = cylinder(r, 0.05, sections=24, spacing=0.05)
     plates = [plate.transformed(transform(along_y, (0, y0, r))) for y0 in (-length / 2, length / 2 - 0.05)]
-    spots = {"handle": Spot((0.0, 0.0, r + 0.015), Z, axis=Y), "top": Spot((0.0, 0.0, 2 * r), Z)}
+    spots = {"handle": Spot((0.0, 0.0, r), Z, axis=Y, radius=0.015), "top": Spot((0.0, 0.0, 2 * r), Z)}
     return ObjectAsset(assemble(name, "dumbbell", [(bar, 0)] + [(p, 0) for p in plates]), spots,
                        (plate_diameter, length, plate_diameter))
 
@@ -323,7 +324,7 @@ def bat(name: str = "baseballbat", length: float = 0.84, barrel_diameter: float 
     prof_z = np.array([0.0, 0.0, 0.012, 0.02, 0.3, 0.55, 0.8, length - 0.01, length])
     prof_r = np.array([0.0, 0.02, 0.022, 0.013, 0.014, 0.022, rb, rb, 0.0])
     mesh = revolve(prof_r, prof_z, sections=16)
-    spots = {"handle": Spot((-0.013, 0.0, 0.08), -X, axis=Z), "top": Spot((0.0, 0.0, length), Z)}
+    spots = {"handle": Spot((0.0, 0.0, 0.08), -X, axis=Z, radius=0.013), "top": Spot((0.0, 0.0, length), Z)}
     return ObjectAsset(assemble(name, "bat", [(mesh, 0)]), spots, (barrel_diameter, barrel_diameter, length))
 
 
@@ -337,7 +338,7 @@ def racket(name: str = "tennisracket", length: float = 0.685, head: Sequence[flo
     frame = tube(oval, 0.01, sections=8, closed_loop=True, spacing=0.03)
     throat = [tube([[0, 0, 0.19], [0, sy * hw * 0.35, centre - hl * 0.42]], 0.009, sections=8, spacing=0.04) for sy in (-1, 1)]
     strings = box((0.004, hw * 0.86, hl * 0.86), (0, 0, centre), spacing=0.04)
-    spots = {"handle": Spot((-0.016, 0.0, 0.1), -X, axis=Z), "top": Spot((0.0, 0.0, length), Z)}
+    spots = {"handle": Spot((0.0, 0.0, 0.1), -X, axis=Z, radius=0.016), "top": Spot((0.0, 0.0, length), Z)}
     pieces = [(grip, 0), (frame, 0), (strings, 0)] + [(t, 0) for t in throat]
     return ObjectAsset(assemble(name, "racket", pieces), spots, (0.032, hw, length))
 
@@ -356,9 +357,9 @@ def stick_tool(name: str, category: str, stick_length: float, head: Sequence[flo
     start = np.array([0.0, 0.0, hh / 2])
     stick = tube([start, start + stick_length * direction], 0.014, sections=10, spacing=0.05)
     spots = {
-        "grip_left": Spot(start + 0.92 * stick_length * direction + 0.014 * across, across, axis=direction),
-        "grip_right": Spot(start + 0.62 * stick_length * direction + 0.014 * across, across, axis=direction),
-        "handle": Spot(start + 0.92 * stick_length * direction + 0.014 * across, across, axis=direction),
+        "grip_left": Spot(start + 0.92 * stick_length * direction, across, axis=direction, radius=0.014),
+        "grip_right": Spot(start + 0.62 * stick_length * direction, across, axis=direction, radius=0.014),
+        "handle": Spot(start + 0.92 * stick_length * direction, across, axis=direction, radius=0.014),
     }
     size = (hd / 2 + stick_length * np.sin(lean), hw, hh / 2 + stick_length * np.cos(lean))
     return ObjectAsset(assemble(name, category, [(head_mesh, 0), (stick, 0)]), spots, size)
@@ -378,6 +379,6 @@ def umbrella(name: str = "umbrella", diameter: float = 1.0, length: float = 0.88
     hook = tube(np.stack([hook_r * (1.0 - np.cos(s)), np.zeros_like(s), base - hook_r * np.sin(s)], axis=1),
                 0.012, sections=10, spacing=0.02)
     grip = cylinder(0.014, 0.12, sections=12, spacing=0.03).translated((0.0, 0.0, base - 0.01))
-    spots = {"handle": Spot((-0.014, 0.0, base + 0.05), -X, axis=Z), "top": Spot((0.0, 0.0, top), Z)}
+    spots = {"handle": Spot((0.0, 0.0, base + 0.05), -X, axis=Z, radius=0.014), "top": Spot((0.0, 0.0, top), Z)}
     template = assemble(name, "umbrella", [(canopy, 0), (shaft, 0), (hook, 0), (grip, 0)])
     return ObjectAsset(template, spots, (diameter, diameter, top), notes="open canopy; stands on its hook")

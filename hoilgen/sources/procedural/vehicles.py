@@ -138,14 +138,14 @@ def bicycle(name: str = "bicycle", design: BicycleDesign = BicycleDesign()) -> O
     grip_x = bar_x - 0.08
     spots = {
         "seat": Spot(saddle, Z, part=SADDLE),
-        "handlebar_left": Spot((grip_x, w - 0.03, d.bar_height + 0.012), Z, axis=Y, part=STEERING),
-        "handlebar_right": Spot((grip_x, -(w - 0.03), d.bar_height + 0.012), Z, axis=Y, part=STEERING),
+        "handlebar_left": Spot((grip_x, w - 0.03, d.bar_height), Z, axis=Y, part=STEERING, radius=0.012),
+        "handlebar_right": Spot((grip_x, -(w - 0.03), d.bar_height), Z, axis=Y, part=STEERING, radius=0.012),
         "pedal_left": Spot(bb + [-d.crank_length, d.pedal_offset, 0.0125], Z, part=PEDAL_L),
         "pedal_right": Spot(bb + [d.crank_length, -d.pedal_offset, 0.0125], Z, part=PEDAL_R),
     }
     template = assemble(name, "bicycle", pieces, part_names=BICYCLE_PARTS)
     size = (d.wheelbase + 2 * d.wheel_radius, d.bar_width + 0.024, d.bar_height + 0.012)
-    return ObjectAsset(template, spots, size, notes=f"{design}")
+    return ObjectAsset(template, spots, size, design=design)
 
 
 def _about(axis: np.ndarray, angles: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -202,8 +202,8 @@ def escooter(name: str = "escooter", deck_length: float = 0.55, bar_height: floa
     spots = {
         "deck_front": Spot((0.12, 0.0, deck_top), Z),
         "deck_rear": Spot((-0.16, 0.0, deck_top), Z),
-        "handlebar_left": Spot(stem_top + [0.0, 0.19, 0.014], Z, axis=Y, part=1),
-        "handlebar_right": Spot(stem_top + [0.0, -0.19, 0.014], Z, axis=Y, part=1),
+        "handlebar_left": Spot(stem_top + [0.0, 0.19, 0.0], Z, axis=Y, part=1, radius=0.014),
+        "handlebar_right": Spot(stem_top + [0.0, -0.19, 0.0], Z, axis=Y, part=1, radius=0.014),
     }
     template = assemble(name, "scooter", pieces, part_names=SCOOTER_PARTS)
     return ObjectAsset(template, spots, (0.44 + 0.42 + 2 * wheel_r, 0.46, bar_height + 0.014))
@@ -231,7 +231,7 @@ def skateboard(name: str = "skateboard", length: float = 0.80, width: float = 0.
         "deck_rear": Spot((-0.20, 0.0, top), Z),
         "grip_left": Spot((0.0, width / 2, deck_z), Y),
         "grip_right": Spot((0.0, -width / 2, deck_z), -Y),
-        "handle": Spot((0.0, width / 2, deck_z), Y, axis=X),
+        "handle": Spot((0.0, width / 2, deck_z), Y, axis=X, radius=deck_t / 2),
         "top": Spot((0.0, 0.0, top), Z),
     }
     template = assemble(name, "skateboard", pieces)
@@ -254,8 +254,8 @@ def stroller(name: str = "stroller") -> ObjectAsset:
     hood = dome(0.22, 0.28, 0.01, sections=24).transformed(transform(rotation_about(Y, -np.pi / 2), (-0.30, 0.0, 0.74)))
     pieces.append((hood, 0))
     spots = {
-        "handlebar_left": Spot((bar_x, 0.16, bar_z + 0.018), Z, axis=Y),
-        "handlebar_right": Spot((bar_x, -0.16, bar_z + 0.018), Z, axis=Y),
+        "handlebar_left": Spot((bar_x, 0.16, bar_z), Z, axis=Y, radius=0.018),
+        "handlebar_right": Spot((bar_x, -0.16, bar_z), Z, axis=Y, radius=0.018),
     }
     template = assemble(name, "stroller", pieces)
     return ObjectAsset(template, spots, (0.36 + 0.09 - bar_x + 0.018, 0.28 * 2 + 0.04, bar_z + 0.018))
@@ -282,8 +282,8 @@ def shopping_trolley(name: str = "trolley") -> ObjectAsset:
         pieces.append((tube([[-d / 2, sy * 0.24, top - 0.04], [-0.50, sy * 0.24, 1.02]], 0.012, 8), 0))
     pieces.append((tube([[-0.50, -0.26, 1.02], [-0.50, 0.26, 1.02]], 0.016, 10, spacing=0.04), 0))
     spots = {
-        "handlebar_left": Spot((-0.50, 0.17, 1.036), Z, axis=Y),
-        "handlebar_right": Spot((-0.50, -0.17, 1.036), Z, axis=Y),
+        "handlebar_left": Spot((-0.50, 0.17, 1.02), Z, axis=Y, radius=0.016),
+        "handlebar_right": Spot((-0.50, -0.17, 1.02), Z, axis=Y, radius=0.016),
     }
     template = assemble(name, "trolley", pieces)
     return ObjectAsset(template, spots, (d / 2 + 0.50 + 0.016, 0.52 + 0.004, 1.036))

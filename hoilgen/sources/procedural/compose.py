@@ -1,0 +1,231 @@
+"""Putting a planned interaction on the body: posture, feet, hands, then SMPL parameters.
+
+An action (:mod:`hoilgen.sources.procedural.actions`) plans *what* happens over a sequence:
+where the pelvis goes and which way the body faces, how the trunk bends, where each foot and
+hand must be and how firmly it follows its target, where the object is. :func:`realise` turns
+that plan into joint rotations in a fixed order: trunk, head and relaxed arms from the plan's
+curves; the pelvis; the legs onto their foot targets; the arms onto their hand targets (blended
+with the relaxed arm by the hand's weight, so reaching and letting go are smooth); the fingers
+closed round bars. The result is a :class:`Motion`: SMPL-family parameters per frame plus the
+contacts the action meant to make (``intents``), which tests and benchmarks check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_axis_angle
+from hoilgen.sources.procedural.gait import Gait, arm_swing, place_feet, plan_feet
+from hoilgen.sources.procedural.ik import LEFT_ARM, LEFT_LEG, RIGHT_ARM, RIGHT_LEG, clip_to_limits, fk, point_on, solve_limb
+from hoilgen.sources.procedural.motion import curl_fingers, relaxed_arms, root_rotvec, set_head, set_spine, slerp
+from hoilgen.sources.procedural.subject import FINGERS_REST, GRIP_CURL, PALM_NORMAL_REST, WRIST, Subject
+
+ARMS = {"left": LEFT_ARM, "right": RIGHT_ARM}
+LEGS = {"left": LEFT_LEG, "right": RIGHT_LEG}
+EFFECTORS = ("left_hand", "right_hand", "left_foot", "right_foot", "pelvis", "back")
+TRUNK_AND_HEAD = (3, 6, 9, 12, 15)
+
+
+@dataclass(frozen=True, eq=False)
+class HandPlan:
+    """Where one hand goes: effector ``target`` (T, 3), wanted hand ``rotation`` (T, 3, 3), how
+    much it follows (``weight`` (T,) in [0, 1]; 0 leaves the relaxed arm), whether the effector is
+    the grip inside the curled fingers (a bar) or the palm's centre (a flat surface), and where
+    the elbow points (``pole`` (T, 3))."""
+
+    side: str
+    target: np.ndarray
+    rotation: np.ndarray
+    weight: np.ndarray
+    grip: bool
+    pole: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class FeetPlan:
+    """Explicit foot targets: ankle joint positions (T, 2, 3) and foot rotations (T, 2, 3, 3),
+    with the knee poles (T, 2, 3). Without one, the feet step along the plan's path."""
+
+    ankle: np.ndarray
+    rotation: np.ndarray
+    pole: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Intent:
+    """A contact the action means to make: ``effector`` on the object's ``spot`` in ``frames`` (T,)."""
+
+    effector: str
+    spot: str
+    frames: np.ndarray
+
+
+@dataclass(eq=False)
+class Plan:
+    """An action's plan over T frames (world: z up, ground z = 0).
+
+    ``path`` (T, 2) is where the body travels; ``pelvis`` (T, 3) the pelvis joint itself (path
+    plus posture: crouching, sitting); ``heading`` (T,) the facing. The feet either follow
+    explicit targets (``feet``) or step along ``path`` (``gait``, planned from the path when
+    not given).
+    Trunk and head curves are radians per frame (see :func:`~motion.set_spine`).
+    """
+
+
+    fps: float
+    heading: np.ndarray
+    path: np.ndarray
+    pelvis: np.ndarray
+    pelvis_pitch: np.ndarray | float = 0.0
+    pelvis_roll: np.ndarray | float = 0.0
+    spine_flex: np.ndarray | float = 0.0
+    spine_twist: np.ndarray | float = 0.0
+    spine_side: np.ndarray | float = 0.0
+    head_pitch: np.ndarray | float = 0.0
+    head_yaw: np.ndarray | float = 0.0
+    elbow: np.ndarray | float = 0.25
+    arm_swing: float = 0.3
+    feet: FeetPlan | None = None
+    gait: Gait | None = None
+    hands: list[HandPlan] = field(default_factory=list)
+    object_pose: np.ndarray | None = None
+    part_poses: np.ndarray | None = None
+    intents: list[Intent] = field(default_factory=list)
+    step_width: float = 0.16
+    attach: str | None = None  # "left"/"right": the object rides in that hand (re-posed from the realised hand)
+    lap: np.ndarray | float = 0.0  # weight (T,) of resting the free hands on the thighs (seated)
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A realised sequence: SMPL pose (T, 72) in the project world (root orientation included),
+    SMPL ``transl`` (T, 3), the object's pose (T, 4, 4) and part poses (T, P, 4, 4) or None, the
+    planned contacts, and the world joints (T, 24, 3) the skeleton gives (for checks)."""
+
+    pose: np.ndarray
+    transl: np.ndarray
+    object_pose: np.ndarray | None
+    part_poses: np.ndarray | None
+    intents: tuple[Intent, ...]
+    joints: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.pose)
+
+
+def hand_rotation(side: str, fingers: np.ndarray, palm_normal: np.ndarray) -> np.ndarray:
+    """World rotations (T, 3, 3) of a hand whose fingers point along ``fingers`` and whose palm
+    faces ``palm_normal`` (both (T, 3); the palm normal is made square to the fingers)."""
+    def frame(u: np.ndarray, n: np.ndarray) -> np.ndarray:
+        u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+        n = n - np.sum(n * u, axis=-1, keepdims=True) * u
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return np.stack([u, n, np.cross(u, n)], axis=-1)
+
+    fingers = np.asarray(fingers, dtype=np.float64)
+    rest = frame(np.broadcast_to(FINGERS_REST[side], fingers.shape), np.broadcast_to(PALM_NORMAL_REST, fingers.shape))
+    return frame(fingers, np.asarray(palm_normal, dtype=np.float64)) @ np.swapaxes(rest, -1, -2)
+
+
+def effector_offset(subject: Subject, side: str, grip: bool) -> np.ndarray:
+    """Rest-frame offset of a hand's effector point from its wrist joint."""
+    return subject.grip[side] if grip else subject.palm[side]
+
+
+def realise(subject: Subject, plan: Plan) -> Motion:
+    """Joint rotations and SMPL parameters for ``plan`` (see the module docstring)."""
+    n = len(plan.heading)
+    pose = np.zeros((n, 24, 3))
+    set_spine(pose, plan.spine_flex, plan.spine_twist, plan.spine_side)
+    set_head(pose, plan.head_pitch, plan.head_yaw)
+    pose = clip_to_limits(subject.skeleton, pose, TRUNK_AND_HEAD)
+    pose[:, 0] = root_rotvec(plan.heading, plan.pelvis_pitch, plan.pelvis_roll)
+    pelvis = np.asarray(plan.pelvis, dtype=np.float64)
+
+    if plan.feet is None:
+        gait = plan.gait or plan_feet(subject, plan.path, plan.heading, plan.fps, step_width=plan.step_width)
+        relaxed_arms(pose, *arm_swing(gait, plan.arm_swing), elbow=plan.elbow)
+        pose = place_feet(subject, pose, pelvis, gait.ankle, gait.yaw)
+    else:
+        relaxed_arms(pose, 0.0, 0.0, elbow=plan.elbow)
+        for k, side in enumerate(("left", "right")):
+            pose = solve_limb(subject.skeleton, pose, pelvis, LEGS[side], plan.feet.ankle[:, k], plan.feet.pole[:, k],
+                              end_rotation=plan.feet.rotation[:, k])
+
+    lap = np.broadcast_to(np.asarray(plan.lap, dtype=np.float64), (n,))
+    busy = {h.side for h in plan.hands}
+    hands = list(plan.hands) + [_on_thigh(subject, pose, pelvis, side, lap, plan.heading)
+                                for side in ("left", "right") if side not in busy and lap.any()]
+    for hand in hands:
+        pose = _place_hand(subject, pose, pelvis, hand)
+    curl = {h.side: np.where(h.weight > 0, GRIP_CURL * np.clip(h.weight, 0, 1), 0.0) if h.grip else 0.25 * h.weight
+            for h in hands}
+    curl_fingers(pose, curl.get("left", 0.15), curl.get("right", 0.15))
+
+    g_rot, joints = fk(subject.skeleton, pose, pelvis)
+    object_pose = plan.object_pose
+    if plan.attach is not None and object_pose is not None:
+        object_pose = _carried(subject, plan, g_rot, joints)
+    transl = pelvis - subject.skeleton.rest[0]
+    return Motion(
+        pose=pose.reshape(n, 72),
+        transl=transl,
+        object_pose=object_pose,
+        part_poses=plan.part_poses,
+        intents=tuple(plan.intents),
+        joints=joints,
+    )
+
+
+def _on_thigh(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, side: str, weight: np.ndarray,
+             heading: np.ndarray) -> HandPlan:
+    """A palm resting on top of a thigh, two thirds of the way to the knee (legs already posed)."""
+    _, joints = fk(subject.skeleton, pose, pelvis)
+    hip, knee = (1, 4) if side == "left" else (2, 5)
+    along = joints[:, knee] - joints[:, hip]
+    target = joints[:, hip] + 0.68 * along + np.array([0.0, 0.0, subject.thigh_radius + 0.01])
+    sign = 1.0 if side == "left" else -1.0
+    left = np.stack([-np.sin(heading), np.cos(heading), np.zeros_like(heading)], axis=-1)
+    up = np.broadcast_to([0.0, 0.0, 1.0], along.shape)
+    rotation = hand_rotation(side, along, -up)
+    return HandPlan(side, target, rotation, weight, grip=False, pole=sign * left - 0.5 * up)
+
+
+def _carried(subject: Subject, plan: Plan, g_rot: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """Object poses that keep the planned object-in-hand transform on the hand as realised."""
+    hand = next(h for h in plan.hands if h.side == plan.attach)
+    wrist = WRIST[hand.side]
+    offset = effector_offset(subject, hand.side, hand.grip)
+    planned = np.tile(np.eye(4), (len(joints), 1, 1))
+    planned[:, :3, :3], planned[:, :3, 3] = hand.rotation, hand.target
+    actual = np.tile(np.eye(4), (len(joints), 1, 1))
+    actual[:, :3, :3], actual[:, :3, 3] = g_rot[:, wrist], point_on(g_rot, joints, wrist, offset)
+    held = hand.weight > 0.5
+    moved = actual @ np.linalg.inv(planned) @ plan.object_pose
+    return np.where(held[:, None, None], moved, plan.object_pose)
+
+
+def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: HandPlan) -> np.ndarray:
+    """One arm onto its hand target, blended from the relaxed arm by the hand's weight."""
+    weight = np.clip(np.asarray(hand.weight, dtype=np.float64), 0.0, 1.0)
+    active = weight > 0
+    if not active.any():
+        return pose
+    frames = np.flatnonzero(active)
+    offset = effector_offset(subject, hand.side, hand.grip)
+    g_rot, g_pos = fk(subject.skeleton, pose[frames], pelvis[frames])
+    wrist = WRIST[hand.side]
+    relaxed_point = point_on(g_rot, g_pos, wrist, offset)
+    w = weight[frames]
+    target = relaxed_point + w[:, None] * (hand.target[frames] - relaxed_point)
+    relaxed_rot = matrix_to_axis_angle(g_rot[:, wrist])
+    rotation = axis_angle_to_matrix(slerp(relaxed_rot, matrix_to_axis_angle(hand.rotation[frames]), w))
+    collar = 13 if hand.side == "left" else 14
+    solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], ARMS[hand.side], target, hand.pole[frames],
+                        end_rotation=rotation, end_offset=offset, helpers=(collar,))
+    out = pose.copy()
+    out[frames] = solved
+    return out

@@ -1,0 +1,183 @@
+"""Stepping: foot placements and foot trajectories that follow a pelvis path without sliding.
+
+The pelvis path (positions and headings over frames) drives a gait phase that advances while
+the body moves or turns (``phase`` counts strides; a stride is two steps). Each foot is planted
+for a fixed share of every stride (its stance) at the point under the hip at mid-stance, set
+out sideways by half the step width, and swings to the next planting on an eased arc. The
+phase only ever stops at double support, so a body that stops stands on both feet. Legs are
+then put on these targets by inverse kinematics; the heel rises about the ball of the foot when
+the leg cannot reach a flat foot (late stance).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hoilgen.body.pose import axis_angle_to_matrix
+from hoilgen.sources.procedural.ik import LEFT_LEG, RIGHT_LEG, UPRIGHT, fk, solve_limb
+from hoilgen.sources.procedural.motion import forward_of, left_of, smooth, smoothstep, yaw_matrix
+from hoilgen.sources.procedural.subject import Subject
+
+DUTY = 0.62  # share of a stride a foot is planted (walking)
+REST_PHASE = 0.06  # a phase in double support: both feet planted (stops happen here)
+
+
+@dataclass(frozen=True, eq=False)
+class Gait:
+    """Foot targets for a sequence: ankle joint positions (T, 2, 3) (left, right), foot headings
+    (T, 2), whether each foot is planted (T, 2), the stride phase (T,) and how active the
+    stepping is (T,) in [0, 1] (0 standing, 1 walking)."""
+
+    ankle: np.ndarray
+    yaw: np.ndarray
+    planted: np.ndarray
+    phase: np.ndarray
+    activity: np.ndarray
+
+
+def step_length(speed: np.ndarray, leg_length: float) -> np.ndarray:
+    """Step length (m) at walking ``speed`` (m/s): the adult walk ratio (step length over cadence
+    in steps/min) of about 0.0065 m min, scaled by leg length (0.82 m typical)."""
+    return np.sqrt(0.39 * np.clip(speed, 0.0, 2.5) * leg_length / 0.82)
+
+
+def stride_phase(speed: np.ndarray, turn_rate: np.ndarray, fps: float, leg_length: float = 0.82) -> tuple[np.ndarray, np.ndarray]:
+    """Stride phase (T,) and stepping activity (T,) from pelvis speed (m/s) and turn rate (rad/s).
+
+    Steps come at ``speed / step_length`` per second (at least 1.4; 1.6 when turning on the spot).
+    Every stepping bout is stretched to a whole number of steps, so that it starts and ends in
+    double support.
+    """
+    moving = (speed > 0.05) | (np.abs(turn_rate) > 0.35)
+    walking = np.maximum(speed, 1e-3) / np.maximum(step_length(speed, leg_length), 0.2)
+    rate = np.where(moving, np.maximum(np.maximum(walking, 1.4), np.where(np.abs(turn_rate) > 0.35, 1.6, 0.0)), 0.0)
+    phase = np.full(speed.shape, REST_PHASE)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(int), [0]])))
+    offset = REST_PHASE
+    for start, stop in zip(edges[::2], edges[1::2]):  # a handful of walking bouts per sequence
+        strides = np.cumsum(rate[start:stop]) / fps / 2.0
+        steps = max(1, int(np.round(2.0 * strides[-1])))
+        phase[start:stop] = offset + strides * (steps / 2.0) / max(strides[-1], 1e-9)
+        offset += steps / 2.0
+        phase[stop:] = offset
+    activity = np.clip(smooth(moving.astype(float), 0.25 * fps), 0.0, 1.0)
+    return phase, activity
+
+
+def plan_feet(subject: Subject, pelvis_xy: np.ndarray, heading: np.ndarray, fps: float,
+              step_width: float = 0.16, lift: float = 0.09) -> Gait:
+    """Foot targets that carry a body along ``pelvis_xy`` (T, 2) facing ``heading`` (T,)."""
+    n = len(heading)
+    t = np.arange(n) / fps
+    velocity = np.gradient(pelvis_xy, axis=0) * fps if n > 1 else np.zeros_like(pelvis_xy)
+    speed = np.linalg.norm(velocity, axis=1)
+    turn = np.gradient(np.unwrap(heading)) * fps if n > 1 else np.zeros(n)
+    phase, activity = stride_phase(smooth(speed, 2.0), smooth(turn, 2.0), fps, subject.leg_length)
+
+    ankle = np.zeros((n, 2, 3))
+    yaw = np.zeros((n, 2))
+    planted = np.zeros((n, 2), dtype=bool)
+    for k, (side, shift) in enumerate((("left", 0.0), ("right", 0.5))):
+        sign = 1.0 if side == "left" else -1.0
+        local = phase - shift
+        stride = np.floor(local)
+        within = local - stride
+        on_ground = within < DUTY
+
+        def stance_at(index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            mid_time = np.interp(index + shift + DUTY / 2.0, phase, t)
+            xy = np.stack([np.interp(mid_time, t, pelvis_xy[:, 0]), np.interp(mid_time, t, pelvis_xy[:, 1])], axis=1)
+            h = np.interp(mid_time, t, np.unwrap(heading))
+            lateral = sign * 0.5 * step_width * left_of(h)[:, :2]
+            return xy + lateral, h
+
+        here_xy, here_yaw = stance_at(stride)
+        next_xy, next_yaw = stance_at(stride + 1.0)
+        swing = smoothstep((within - DUTY) / (1.0 - DUTY))
+        xy = np.where(on_ground[:, None], here_xy, here_xy + swing[:, None] * (next_xy - here_xy))
+        foot_yaw = np.where(on_ground, here_yaw, here_yaw + swing * (next_yaw - here_yaw))
+        height = np.where(on_ground, 0.0, lift * np.sin(np.pi * np.clip((within - DUTY) / (1.0 - DUTY), 0.0, 1.0)))
+        ankle[:, k, :2] = xy
+        ankle[:, k, 2] = subject.sole_drop + height
+        yaw[:, k] = foot_yaw
+        planted[:, k] = on_ground
+    return Gait(ankle=ankle, yaw=yaw, planted=planted, phase=phase, activity=activity)
+
+
+def reachable_height(subject: Subject, pelvis_xy: np.ndarray, heading: np.ndarray, ankle: np.ndarray) -> np.ndarray:
+    """The highest pelvis joint height (T,) at which both legs reach their ankle targets (T, 2, 3).
+
+    Each hip sits at its rest offset from the pelvis turned by the heading; a leg reaches 98.5 %
+    of its length, plus what rolling the foot gains (about 6 cm about the ball for a foot behind
+    the hip, 2 cm about the heel for one ahead, see :func:`place_feet`).
+    """
+    rest = subject.rest
+    turn = yaw_matrix(heading) @ UPRIGHT
+    best = np.full(len(heading), np.inf)
+    for k, (hip, knee, foot) in enumerate(((1, 4, 7), (2, 5, 8))):
+        sk = subject.skeleton
+        reach = 0.985 * (np.linalg.norm(sk.bone(knee)) + np.linalg.norm(sk.bone(foot)))
+        hip_offset = np.einsum("tij,j->ti", turn, rest[hip] - rest[0])
+        hip_xy = pelvis_xy + hip_offset[:, :2]
+        gap = np.linalg.norm(ankle[:, k, :2] - hip_xy, axis=1)
+        ahead = np.sum((ankle[:, k, :2] - hip_xy) * forward_of(heading)[:, :2], axis=1) > 0
+        gain = np.where(ahead, 0.02, 0.06) * np.clip(gap / 0.3, 0.0, 1.0)
+        height = ankle[:, k, 2] + np.sqrt(np.maximum(reach**2 - gap**2, 0.0)) + gain - hip_offset[:, 2]
+        best = np.minimum(best, height)
+    return best
+
+
+def foot_rotation(yaw: np.ndarray, pitch: np.ndarray | float = 0.0) -> np.ndarray:
+    """World rotations (T, 3, 3) of a foot segment facing ``yaw``, toes down by ``pitch``."""
+    yaw = np.asarray(yaw, dtype=np.float64)
+    pitch = np.broadcast_to(np.asarray(pitch, dtype=np.float64), yaw.shape)
+    tilt = axis_angle_to_matrix(np.stack([pitch, np.zeros_like(pitch), np.zeros_like(pitch)], axis=-1))
+    return yaw_matrix(yaw) @ UPRIGHT @ tilt
+
+
+def place_feet(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, ankle: np.ndarray, yaw: np.ndarray,
+               heel_rise: float = np.deg2rad(45.0), toe_lift: float = np.deg2rad(25.0)) -> np.ndarray:
+    """``pose`` with both legs put on ankle targets (T, 2, 3), feet flat facing ``yaw`` (T, 2).
+
+    Where a flat foot is out of reach, it rolls: about the ball of the foot (the heel rises, up to
+    ``heel_rise``) when it is behind the hip, about the heel (the toes lift, up to ``toe_lift``)
+    when it is ahead, as at push-off and heel strike.
+    """
+    skeleton = subject.skeleton
+    _, g_pos = fk(skeleton, pose, pelvis)
+    out = pose
+    for k, (side, limb, hip) in enumerate((("left", LEFT_LEG, 1), ("right", RIGHT_LEG, 2))):
+        reach = 0.985 * (np.linalg.norm(skeleton.bone(limb.mid)) + np.linalg.norm(skeleton.bone(limb.end)))
+        flat = foot_rotation(yaw[:, k])
+        ahead = np.sum((ankle[:, k] - g_pos[:, hip]) * forward_of(yaw[:, k]), axis=1) > 0
+        pivot = np.where(ahead[:, None], subject.heel[side], subject.ball[side])  # rest offsets from the ankle
+        pivot_world = ankle[:, k] + np.einsum("tij,tj->ti", flat, pivot)
+        limit = np.where(ahead, -toe_lift, heel_rise)
+        pitch = limit.copy()
+        for share in np.linspace(1.0, 0.0, 16):  # the smallest roll that reaches wins
+            rot = foot_rotation(yaw[:, k], share * limit)
+            rolled = pivot_world - np.einsum("tij,tj->ti", rot, pivot)
+            fits = np.linalg.norm(rolled - g_pos[:, hip], axis=1) <= reach
+            pitch = np.where(fits, share * limit, pitch)
+        rot = foot_rotation(yaw[:, k], pitch)
+        target = pivot_world - np.einsum("tij,tj->ti", rot, pivot)
+        pole = forward_of(yaw[:, k]) + [0.0, 0.0, 0.1]
+        out = solve_limb(skeleton, out, pelvis, limb, target, pole, end_rotation=rot)
+    return out
+
+
+def arm_swing(gait: Gait, amplitude: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """Forward swing (rad) of the left and right arm, opposite to the legs."""
+    wave = np.cos(2.0 * np.pi * gait.phase) * gait.activity * amplitude
+    return -wave, wave
+
+
+def pelvis_motion(gait: Gait, heading: np.ndarray, bob: float = 0.015, sway: float = 0.02) -> np.ndarray:
+    """World offsets (T, 3) of the pelvis over a stride: lowest in double support, over the stance foot."""
+    p = gait.phase - 0.06
+    up = -bob * np.cos(4.0 * np.pi * p) * gait.activity
+    side = sway * np.sin(2.0 * np.pi * p) * gait.activity
+    return side[:, None] * left_of(heading) + up[:, None] * np.array([0.0, 0.0, 1.0])
+

@@ -1,0 +1,276 @@
+"""Inverse kinematics on the SMPL skeleton, batched over a sequence's frames.
+
+Limbs are solved analytically (two bones, elbow or knee on the hinge the joint limits allow,
+swivel set by a pole direction), the end joint is turned to a wanted world orientation, and a
+damped least-squares polish over the limb's rotation vectors, clipped to the anatomical limits
+of :func:`hoilgen.body.pose.joint_limits` after every step, removes what clipping moved.
+
+World convention of the procedural generator: the project world (z up, ground z = 0) with the
+body's root orientation carrying SMPL's y-up rest frame into it (``Frame.to_world`` stays the
+identity). :data:`UPRIGHT` maps the rest axes (x = body left, y = up, z = forward) onto world
+(left = +y, up = +z, forward = +x), so a body with root rotation ``Rz(heading) @ UPRIGHT`` stands
+upright facing ``(cos heading, sin heading, 0)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hoilgen.body.pose import (
+    SMPL_PARENTS,
+    axis_angle_to_matrix,
+    forward_kinematics,
+    joint_limits,
+    kinematic_levels,
+    matrix_to_axis_angle,
+)
+
+UPRIGHT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class Limb:
+    """A two-bone chain: root (shoulder, hip), mid (elbow, knee), end (wrist, ankle) joints and the
+    mid joint's hinge axis in the rest frame, oriented so that flexion is a positive turn."""
+
+    root: int
+    mid: int
+    end: int
+    hinge: tuple[float, float, float]
+
+
+LEFT_ARM = Limb(16, 18, 20, (0.0, -1.0, 0.0))
+RIGHT_ARM = Limb(17, 19, 21, (0.0, 1.0, 0.0))
+LEFT_LEG = Limb(1, 4, 7, (1.0, 0.0, 0.0))
+RIGHT_LEG = Limb(2, 5, 8, (1.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True, eq=False)
+class Skeleton:
+    """One subject's rest joints (24, 3) in SMPL's rest frame, with parents, FK levels and limits."""
+
+    rest: np.ndarray
+    parents: np.ndarray
+    levels: tuple
+    limits: np.ndarray
+
+    @classmethod
+    def from_rest(cls, rest_joints: np.ndarray) -> Skeleton:
+        parents = np.asarray(SMPL_PARENTS, dtype=np.int64)
+        rest = np.asarray(rest_joints, dtype=np.float64).reshape(24, 3)
+        return cls(rest=rest, parents=parents, levels=kinematic_levels(parents), limits=joint_limits())
+
+    def bone(self, joint: int) -> np.ndarray:
+        """Rest vector from ``joint``'s parent to ``joint``."""
+        return self.rest[joint] - self.rest[self.parents[joint]]
+
+
+def fk(skeleton: Skeleton, rotvec: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (T, 24, 3, 3) and joint positions (T, 24, 3) with the pelvis at ``root`` (T, 3)."""
+    rot = axis_angle_to_matrix(np.asarray(rotvec, dtype=np.float64).reshape(-1, 24, 3))
+    g_rot, g_pos = forward_kinematics(rot, skeleton.rest, skeleton.parents, skeleton.levels)
+    return g_rot, g_pos - skeleton.rest[0] + np.asarray(root, dtype=np.float64).reshape(-1, 1, 3)
+
+
+def point_on(g_rot: np.ndarray, g_pos: np.ndarray, joint: int, offset: np.ndarray) -> np.ndarray:
+    """World position (T, 3) of a point fixed to ``joint``, ``offset`` from it in the rest frame."""
+    return g_pos[:, joint] + np.einsum("tij,j->ti", g_rot[:, joint], np.asarray(offset, dtype=np.float64))
+
+
+def clip_to_limits(skeleton: Skeleton, rotvec: np.ndarray, joints: Sequence[int]) -> np.ndarray:
+    """``rotvec`` (T, 24, 3) with the rotation vectors of ``joints`` clipped into their limits."""
+    out = rotvec.copy()
+    j = np.asarray(joints)
+    out[:, j] = np.clip(out[:, j], skeleton.limits[j, :, 0], skeleton.limits[j, :, 1])
+    return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _frame(u: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Orthonormal frames (T, 3, 3) with columns u, n (made square to u), u x n."""
+    u = _unit(u)
+    n = _unit(n - np.sum(n * u, axis=-1, keepdims=True) * u)
+    return np.stack([u, n, np.cross(u, n)], axis=-1)
+
+
+def hinge_angle(upper: np.ndarray, lower: np.ndarray, hinge: np.ndarray, span: np.ndarray) -> np.ndarray:
+    """Flexion (T,) about the rest ``hinge`` that makes ``|upper + R(angle) lower|`` equal ``span``.
+
+    The span is clamped to what the bones can make; the solution is the one with positive
+    flexion (a limb that starts straight bends forward at the knee, backward at the elbow).
+    """
+    h = hinge / np.linalg.norm(hinge)
+    l_par = np.dot(lower, h) * h
+    l_perp = lower - l_par
+    a, b, c = np.dot(upper, l_par), np.dot(upper, l_perp), np.dot(upper, np.cross(h, l_perp))
+    k = 0.5 * (span**2 - np.dot(upper, upper) - np.dot(lower, lower))
+    r = np.hypot(b, c)
+    return np.arctan2(c, b) + np.arccos(np.clip((k - a) / r, -1.0, 1.0))
+
+
+def two_bone(
+    parent_rot: np.ndarray,
+    root_pos: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    hinge: np.ndarray,
+    target: np.ndarray,
+    pole: np.ndarray,
+    max_flexion: float = np.pi,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Local rotations (T, 3, 3) of a limb's root and mid joints that put its end on ``target``.
+
+    ``parent_rot`` (T, 3, 3) is the world rotation of the root's parent, ``root_pos`` (T, 3) the
+    root joint, ``upper``/``lower`` the rest bone vectors (root->mid, mid->end) and ``hinge`` the
+    mid joint's rest hinge axis: the mid joint turns about it only, so the limb keeps its rest
+    shape (a knee's slight valgus) and the hinge limits hold. ``pole`` (T, 3) is the world
+    direction the mid joint should point to (knees forward, elbows out and back). Targets out
+    of reach leave the limb pointing at them, as straight (or as bent) as it can be.
+    """
+    hinge = np.asarray(hinge, dtype=np.float64) / np.linalg.norm(hinge)
+    offset = target - root_pos
+    span = np.linalg.norm(offset, axis=-1)
+    flex = np.clip(hinge_angle(upper, lower, hinge, span), 0.0, max_flexion)
+    mid_rot = _about(hinge, flex)
+    limb = upper + np.einsum("tij,j->ti", mid_rot, lower)  # root -> end in the root's local frame
+    points_to = np.cross(limb, hinge)  # where the mid joint moves when the limb flexes
+    world_dir = _unit(offset)
+    side = pole - np.sum(pole * world_dir, axis=-1, keepdims=True) * world_dir
+    local_pole = np.einsum("tji,tj->ti", parent_rot, side)  # pole in the parent's frame
+    fallback = np.linalg.norm(side, axis=-1, keepdims=True) < 1e-6
+    local_dir = np.einsum("tji,tj->ti", parent_rot, world_dir)
+    local_pole = np.where(fallback, points_to, local_pole)
+    local_root = _frame(local_dir, local_pole) @ np.swapaxes(_frame(limb, points_to), -1, -2)
+    return local_root, mid_rot
+
+
+def _about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotations (T, 3, 3) by ``angle`` (T,) about one unit ``axis`` (3,)."""
+    return axis_angle_to_matrix(np.asarray(angle, dtype=np.float64)[:, None] * axis)
+
+
+@dataclass(frozen=True, eq=False)
+class Effector:
+    """A body point to put on a target: ``joint`` + rest-frame ``offset``, targets (T, 3), weight."""
+
+    joint: int
+    offset: np.ndarray
+    target: np.ndarray
+    weight: float = 1.0
+
+
+def polish(
+    skeleton: Skeleton,
+    rotvec: np.ndarray,
+    root: np.ndarray,
+    joints: Sequence[int],
+    effectors: Sequence[Effector],
+    iterations: int = 8,
+    damping: float = 1e-3,
+    tolerance: float = 1e-3,
+) -> np.ndarray:
+    """Levenberg-Marquardt over the rotation vectors of ``joints``, clipped to the joint limits.
+
+    Minimises the weighted squared distances of the effectors to their targets; a step is kept
+    only where it lowers that error (otherwise the frame's damping grows tenfold), so the polish
+    never makes a frame worse, even for targets out of reach. Only frames whose error exceeds
+    ``tolerance`` (metres) are iterated. The Jacobian is taken by finite differences (3 per
+    joint forward-kinematics passes per step, batched over frames).
+    """
+    rotvec = np.array(rotvec, dtype=np.float64).reshape(-1, 24, 3)
+    root = np.asarray(root, dtype=np.float64).reshape(-1, 3)
+    joints = list(joints)
+    n_params = 3 * len(joints)
+
+    def residual(rv: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        g_rot, g_pos = fk(skeleton, rv, root[frames])
+        res = [np.sqrt(e.weight) * (point_on(g_rot, g_pos, e.joint, e.offset) - e.target[frames]) for e in effectors]
+        return np.concatenate(res, axis=1)
+
+    eps = 1e-5
+    frames = np.arange(len(rotvec))
+    lam = np.full(len(rotvec), damping)
+    r = residual(rotvec, frames)
+    for _ in range(iterations):
+        worst = np.sqrt(np.max(np.sum(r.reshape(len(frames), -1, 3) ** 2, axis=-1), axis=1))
+        keep = worst > tolerance
+        frames, r = frames[keep], r[keep]
+        if frames.size == 0:
+            break
+        current = rotvec[frames]
+        jac = np.empty((frames.size, r.shape[1], n_params))
+        for k in range(n_params):
+            bumped = current.copy()
+            bumped[:, joints[k // 3], k % 3] += eps
+            jac[:, :, k] = (residual(bumped, frames) - r) / eps
+        lhs = np.swapaxes(jac, 1, 2) @ jac + lam[frames, None, None] * np.eye(n_params)
+        step = np.linalg.solve(lhs, -np.einsum("trk,tr->tk", jac, r)[..., None])[..., 0]
+        trial = current.copy()
+        trial[:, joints] += step.reshape(frames.size, len(joints), 3)
+        trial = clip_to_limits(skeleton, trial, joints)
+        r_trial = residual(trial, frames)
+        better = np.sum(r_trial**2, axis=1) < np.sum(r**2, axis=1)
+        rotvec[frames[better]] = trial[better]
+        r = np.where(better[:, None], r_trial, r)
+        lam[frames] = np.where(better, lam[frames] * 0.3, lam[frames] * 10.0)
+    return rotvec
+
+
+def solve_limb(
+    skeleton: Skeleton,
+    rotvec: np.ndarray,
+    root: np.ndarray,
+    limb: Limb,
+    target: np.ndarray,
+    pole: np.ndarray,
+    end_rotation: np.ndarray | None = None,
+    end_offset: np.ndarray | None = None,
+    iterations: int = 6,
+    helpers: Sequence[int] = (),
+) -> np.ndarray:
+    """``rotvec`` (T, 24, 3) with ``limb`` posed so that its end point reaches ``target`` (T, 3).
+
+    The end point is the end joint plus ``end_offset`` (rest frame; e.g. the palm centre from the
+    wrist). ``end_rotation`` (T, 3, 3), if given, is the end segment's wanted world rotation (a
+    hand flat on a handle, a foot flat on the ground); it is reached as far as the end joint's
+    limits allow. ``helpers`` are joints above the limb the final polish may also turn (a
+    collar, to reach a little further). Every joint stays within its anatomical limits.
+    """
+    rotvec = np.array(rotvec, dtype=np.float64).reshape(-1, 24, 3)
+    root = np.asarray(root, dtype=np.float64).reshape(-1, 3)
+    target = np.asarray(target, dtype=np.float64).reshape(-1, 3)
+    pole = np.broadcast_to(np.asarray(pole, dtype=np.float64), target.shape)
+    offset = np.zeros(3) if end_offset is None else np.asarray(end_offset, dtype=np.float64)
+    g_rot, g_pos = fk(skeleton, rotvec, root)
+    if end_rotation is None:
+        end_rot_now = g_rot[:, limb.end]
+        wrist_target = target - np.einsum("tij,j->ti", end_rot_now, offset)
+    else:
+        wrist_target = target - np.einsum("tij,j->ti", end_rotation, offset)
+    parent = skeleton.parents[limb.root]
+    local_root, local_mid = two_bone(
+        g_rot[:, parent], g_pos[:, limb.root], skeleton.bone(limb.mid), skeleton.bone(limb.end),
+        np.asarray(limb.hinge), wrist_target, pole,
+    )
+    rotvec[:, limb.root] = matrix_to_axis_angle(local_root)
+    rotvec[:, limb.mid] = matrix_to_axis_angle(local_mid)
+    rotvec = clip_to_limits(skeleton, rotvec, (limb.root, limb.mid))
+    if end_rotation is not None:
+        g_rot, _ = fk(skeleton, rotvec, root)
+        local_end = np.swapaxes(g_rot[:, limb.mid], -1, -2) @ end_rotation
+        rotvec[:, limb.end] = matrix_to_axis_angle(local_end)
+        rotvec = clip_to_limits(skeleton, rotvec, (limb.end,))
+    effector = Effector(limb.end, offset, target)
+    return polish(skeleton, rotvec, root, (*helpers, limb.root, limb.mid, limb.end), [effector], iterations=iterations)
+
+
+def reach_error(skeleton: Skeleton, rotvec: np.ndarray, root: np.ndarray, effector: Effector) -> np.ndarray:
+    """Distance (T,) of an effector from its target."""
+    g_rot, g_pos = fk(skeleton, rotvec, root)
+    return np.linalg.norm(point_on(g_rot, g_pos, effector.joint, effector.offset) - effector.target, axis=-1)
