@@ -96,7 +96,7 @@ class BehaveSource:
         self._selection = Selection.of(subjects, sequences, every)
         self._template_kind = template
         self._sequences = {s.id: s for s in self._index(release)}
-        self.fps = (FPS_30 if any(s.release == "30fps" for s in self._sequences.values()) else 1.0) / self._selection.every
+        self.fps = max(self._native_fps(s) for s in self._sequences.values()) / self._selection.every
         self._body = RenderBody(body_model, "smplh", {s.gender for s in self._sequences.values()}, NAME, seed)
         self._templates = TemplateCache()
 
@@ -153,11 +153,11 @@ class BehaveSource:
     # -- Source ---------------------------------------------------------------------------------
     def sequences(self) -> list[SequenceRef]:
         every = self._selection.every
-        out = []
-        for s in self._sequences.values():
-            fps = FPS_30 if s.release == "30fps" else _frame_rate(s.frames)
-            out.append(SequenceRef(NAME, s.id, self._selection.count(s.n_frames), fps / every))
-        return out
+        return [SequenceRef(NAME, s.id, self._selection.count(s.n_frames), self._native_fps(s) / every) for s in self._sequences.values()]
+
+    @staticmethod
+    def _native_fps(seq: _Sequence) -> float:
+        return FPS_30 if seq.release == "30fps" else _frame_rate(seq.frames)
 
     def frames(self, ref: SequenceRef) -> Iterator[Frame]:
         seq = self._sequences.get(ref.sequence)

@@ -122,11 +122,11 @@ class HodomeSource:
             family="smplx",
             gender="neutral",
             pose=self._body.absolute_pose("neutral", pose, flat_hand_mean=True),
-            betas=np.asarray(data.get("betas", np.zeros((n, 10))), dtype=np.float64).reshape(n, -1),
+            betas=_per_frame(data.get("betas", np.zeros(10)), n),
             transl=np.asarray(data["transl"], dtype=np.float64).reshape(n, 3),
             times=frame_ids / self._fps,
             rows=frame_ids,
-            expression=np.asarray(data["expression"], dtype=np.float64).reshape(n, -1) if "expression" in data else None,
+            expression=_per_frame(data["expression"], n) if "expression" in data else None,
             object=seq.object if object_pose is not None else None,
             object_pose=object_pose,
         )
@@ -152,3 +152,11 @@ class HodomeSource:
         valid = rows >= 0
         poses[valid] = rigid(rot[rows[valid]], trans[rows[valid]])
         return poses
+
+
+def _per_frame(value: np.ndarray, n: int) -> np.ndarray:
+    """(n, k) rows of a per-frame array, or of one row shared by the whole sequence."""
+    value = np.asarray(value, dtype=np.float64)
+    if value.ndim <= 1 or value.shape[0] == 1:
+        return np.repeat(value.reshape(1, -1), n, axis=0)
+    return value.reshape(n, -1)
