@@ -15,9 +15,11 @@ from ``anny`` (code Apache-2.0, MakeHuman assets CC0). The steps:
    beta statistics, a non-negative joint regressor fitted across all bodies, anny's bone weights
    summed per SMPL part with the collar and foot boundaries moved to SMPL's, zero pose correctives.
 
-Only this script needs the optional extra ``body-build`` (anny, fast-simplification); nothing runs
-at import time and the rest of hoilgen never imports it. ``--check`` re-derives the quality
-figures from a written file (against the cached anny bodies where present).
+Only step 1 needs the optional extra ``body-build`` (anny; imported inside it, never at import
+time, and the rest of hoilgen never imports this script). The decimation is this script's own
+edge collapse: a plain quadric decimator (fast-simplification) empties flat regions and keeps
+anny's very dense head. ``--check`` measures a written file without anny: smplx must load it and
+agree with a numpy LBS, and the held-out anny figures stored in the file must be met.
 """
 
 from __future__ import annotations
@@ -86,13 +88,6 @@ def smpl_bone_table(bone_labels: list[str]) -> tuple[list[list[int]], np.ndarray
     if (bone_part < 0).any():
         raise RuntimeError(f"anny bones without an SMPL part: {[bone_labels[i] for i in np.flatnonzero(bone_part < 0)]}")
     return joint_bones, bone_part
-
-
-def mirror_bones(bone_labels: list[str]) -> np.ndarray:
-    """Index of each bone's mirror image (``.L`` <-> ``.R``; central bones map to themselves)."""
-    index = {label: i for i, label in enumerate(bone_labels)}
-    swap = {".L": ".R", ".R": ".L"}
-    return np.array([index[b[:-2] + swap[b[-2:]]] if b[-2:] in swap else index[b] for b in bone_labels])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -235,8 +230,7 @@ def tpose_rotations(heads: np.ndarray, labels: list[str], parents: np.ndarray) -
         out = np.array([1.0 if side == ".L" else -1.0, 0.0, 0.0])
         name = label[:-2]
         if name == "upperleg01":
-            local = align_rotation(at["lowerleg01" + side] - at[label], down)
-            rot[:, b] = local
+            rot[:, b] = align_rotation(at["lowerleg01" + side] - at[label], down)
         elif name == "lowerleg01":
             rot[:, b] = align_rotation(np.einsum("nij,nj->ni", parent, at["foot" + side] - at[label]), down) @ parent
         elif name == "foot":
@@ -296,12 +290,37 @@ def skin(vertices: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> n
     return np.einsum("nvij,nvj->nvi", blend[..., :3], vertices) + blend[..., 3]
 
 
+def smpl_rest_bodies(sample: AnnySample, joint_bones: list[list[int]], mirror: np.ndarray,
+                     batch: int = 100) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every sampled body in SMPL's T-pose, mirror-symmetrised, its pelvis at ``SMPL_PELVIS``.
+
+    Returns vertices (n, V, 3) float32, the 24 joints (n, 24, 3) and the posed bone heads
+    (n, B, 3) (unsymmetrised, shifted with their body).
+    """
+    flip = np.array([-1.0, 1.0, 1.0])
+    weights = sample.bone_weights.astype(np.float64)
+    vertices, joints, posed_bone_heads = [], [], []
+    for start in range(0, len(sample.sex), batch):
+        rest = to_smpl_axes(sample.vertices[start:start + batch].astype(np.float64))
+        heads = to_smpl_axes(sample.heads[start:start + batch])
+        t = bone_transforms(tpose_rotations(heads, sample.bone_labels, sample.bone_parents), heads, sample.bone_parents)
+        posed = skin(rest, weights, t)
+        posed_heads = posed_bone_heads_of(t, heads, sample.bone_parents)
+        j = smpl_joints(posed_heads, joint_bones)
+        posed = 0.5 * (posed + posed[:, mirror] * flip)
+        j = 0.5 * (j + j[:, SMPL_MIRROR] * flip)
+        shift = SMPL_PELVIS - j[:, :1]
+        vertices.append((posed + shift).astype(np.float32))
+        joints.append(j + shift)
+        posed_bone_heads.append(posed_heads + shift)
+    return np.concatenate(vertices), np.concatenate(joints), np.concatenate(posed_bone_heads)
+
 # ---------------------------------------------------------------------------------------------
 # 3. Surface and decimation
 # ---------------------------------------------------------------------------------------------
 
 def largest_component(faces: np.ndarray) -> np.ndarray:
-    """The faces of the largest edge-connected component (anny's body; drops tongue and eyes)."""
+    """The faces of the largest connected component (anny's body; drops the tongue and eyes)."""
     n_vertices = int(faces.max()) + 1
     labels = sparse.csgraph.connected_components(
         sparse.coo_matrix((np.ones(faces.size), (np.repeat(np.arange(len(faces)), 3), faces.ravel())),
@@ -433,32 +452,6 @@ def decimate(points: np.ndarray, faces: np.ndarray, target_faces: int, length_we
         version[src] += 1
         push(dst)
     return faces[alive]
-
-
-def smpl_rest_bodies(sample: AnnySample, joint_bones: list[list[int]], mirror: np.ndarray,
-                     batch: int = 100) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every sampled body in SMPL's T-pose, mirror-symmetrised, its pelvis at ``SMPL_PELVIS``.
-
-    Returns vertices (n, V, 3) float32, the 24 joints (n, 24, 3) and the posed bone heads
-    (n, B, 3) (unsymmetrised, shifted with their body).
-    """
-    flip = np.array([-1.0, 1.0, 1.0])
-    weights = sample.bone_weights.astype(np.float64)
-    vertices, joints, posed_bone_heads = [], [], []
-    for start in range(0, len(sample.sex), batch):
-        rest = to_smpl_axes(sample.vertices[start:start + batch].astype(np.float64))
-        heads = to_smpl_axes(sample.heads[start:start + batch])
-        t = bone_transforms(tpose_rotations(heads, sample.bone_labels, sample.bone_parents), heads, sample.bone_parents)
-        posed = skin(rest, weights, t)
-        posed_heads = posed_bone_heads_of(t, heads, sample.bone_parents)
-        j = smpl_joints(posed_heads, joint_bones)
-        posed = 0.5 * (posed + posed[:, mirror] * flip)
-        j = 0.5 * (j + j[:, SMPL_MIRROR] * flip)
-        shift = SMPL_PELVIS - j[:, :1]
-        vertices.append((posed + shift).astype(np.float32))
-        joints.append(j + shift)
-        posed_bone_heads.append(posed_heads + shift)
-    return np.concatenate(vertices), np.concatenate(joints), np.concatenate(posed_bone_heads)
 
 
 def symmetric_decimation(vertices: np.ndarray, faces: np.ndarray, mirror: np.ndarray,
