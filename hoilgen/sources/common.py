@@ -29,9 +29,7 @@ import numpy as np
 from hoilgen.errors import UserError
 from hoilgen.sources.frame import BodyState, Frame, ObjectState
 
-# Native-to-world rotations (4x4) for the two conventions the releases use.
-Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
-CAMERA_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])  # x right, y down, z ahead
+Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # native y up -> world z up
 CAMERA_UP = np.array([0.0, -1.0, 0.0])  # a level y-down camera's up, in camera coordinates
 
 

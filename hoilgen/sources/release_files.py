@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -152,8 +151,3 @@ def as_text(value: Any) -> str:
 
 def sorted_dirs(path: Path) -> list[Path]:
     return sorted((p for p in path.iterdir() if p.is_dir()), key=lambda p: p.name)
-
-
-def relative_id(path: Path, root: Path) -> str:
-    """A path below ``root`` as a '/'-separated id without its suffix."""
-    return os.fspath(path.relative_to(root).with_suffix("")).replace(os.sep, "/")
