@@ -110,6 +110,8 @@ def test_bad_layouts(tmp_path, frames_tree, models):
         BehaveSource(root, only_male)
     with pytest.raises(UserError, match="release"):
         BehaveSource(root, models, release="60fps")
+    with pytest.raises(UserError, match="no simplified template for sofa"):
+        BehaveSource(root, models).template("sofa")
     assert "person_fit.pkl" in ROOT_LAYOUT
 
 

@@ -47,6 +47,7 @@ def test_frames_and_articulated_chair(tree, models):
         assert [f.frame_index for f in frames] == list(truth.extra["frame_numbers"])
         assert_on_ground(frames, model, truth)
         template = source.template(truth.object)
+        assert source.template(truth.object) is template  # built once
         assert template.part_names[4] == "chair_seat" and set(np.unique(template.face_part)) == {1, 2, 3, 4, 5}
         posed = np.stack([template.posed_vertices(f.object) for f in frames])
         np.testing.assert_allclose(posed, truth.extra["posed_object"], atol=1e-4)
@@ -73,6 +74,10 @@ def test_bad_layouts(tmp_path, tree, models):
     (tmp_path / "c" / "AHOI_ROOT" / "Metas").mkdir(parents=True)
     with pytest.raises(UserError, match="human_pose.npy"):
         ChairsSource(tmp_path / "c", models)
+    with pytest.raises(UserError, match="chair_<id>"):
+        ChairsSource(root, models).template("sofa")
+    with pytest.raises(UserError, match="not in the object metadata|no init_shift"):
+        ChairsSource(root, models).template("chair_999")
     with pytest.raises(UserError, match="capture_fps"):
         ChairsSource(root, models, capture_fps=0)
     with pytest.raises(UserError, match="SMPLX_MALE"):

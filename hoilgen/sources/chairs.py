@@ -120,6 +120,7 @@ class ChairsSource:
         items = [(seq.id, seq.id, seq) for seq in _group(self._arrays["img_name"], self._data / "img_name.npy")]
         self._sequences = {s.id: s for s in self._selection.apply(NAME, items)}
         self._meta: dict[str, Any] | None = None
+        self._templates: dict[str, ObjectTemplate] = {}
         self._body = RenderBody(body_model, "smplx", (gender,), NAME, seed)
         self.fps = self._capture_fps / self._step() / self._selection.every
 
@@ -139,7 +140,16 @@ class ChairsSource:
         return sequence_frames(NAME, seq.id, self._motion(seq), self._body, UP_FROM_BODY, self._selection.every)
 
     def template(self, name: str) -> ObjectTemplate:
-        object_id = int(name.rsplit("_", 1)[-1])
+        """``chair_<id>``: the chair assembled at rest from its parts (built once per source)."""
+        if name not in self._templates:
+            self._templates[name] = self._assemble(name)
+        return self._templates[name]
+
+    def _assemble(self, name: str) -> ObjectTemplate:
+        try:
+            object_id = int(name.rsplit("_", 1)[-1])
+        except ValueError:
+            raise UserError(f"chairs: no object template {name!r} (names are chair_<id>)") from None
         vertices, faces, face_part, offset = [], [], [], 0
         for part, (v, f, shift) in self._parts(object_id).items():
             vertices.append(v + shift)

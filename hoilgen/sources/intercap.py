@@ -111,6 +111,7 @@ class InterCapSource:
         self.fps = FPS / self._selection.every
         self._body = RenderBody(body_model, "smplx", {s.gender for s in self._sequences.values()}, NAME, seed)
         self._templates = TemplateCache()
+        self._centres: dict[str, np.ndarray] = {}
 
     def sequences(self) -> list[SequenceRef]:
         """The sequences; the body file of each is read once here to count its frames."""
@@ -139,7 +140,10 @@ class InterCapSource:
         return path
 
     def _centre(self, name: str) -> np.ndarray:
-        return load_mesh(self._template_path(name)).vertices.mean(axis=0)
+        """The template file's vertex mean (read once per object)."""
+        if name not in self._centres:
+            self._centres[name] = load_mesh(self._template_path(name)).vertices.mean(axis=0)
+        return self._centres[name]
 
     def _motion(self, seq: _Sequence) -> Motion:
         files = list(_files(seq.folder))

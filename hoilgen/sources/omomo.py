@@ -96,6 +96,7 @@ class OmomoSource:
         self.fps = FPS / self._selection.every
         self._body = RenderBody(body_model, "smplx", {s.gender for s in self._sequences.values()}, NAME, seed)
         self._templates = TemplateCache()
+        self._two_part: dict[str, ObjectTemplate] = {}
 
     def sequences(self) -> list[SequenceRef]:
         return [SequenceRef(NAME, s.id, self._selection.count(s.n_frames), self.fps) for s in self._sequences.values()]
@@ -111,6 +112,11 @@ class OmomoSource:
         base, _, parts = name.partition(":")
         if not parts:
             return self._templates.load(self._mesh_path(base), name, CATEGORY.get(base, base))
+        if name not in self._two_part:
+            self._two_part[name] = self._assemble(base, name)
+        return self._two_part[name]
+
+    def _assemble(self, base: str, name: str) -> ObjectTemplate:
         meshes = [load_mesh(self._mesh_path(base, part)) for part in TWO_PARTS]
         offset = len(meshes[0].vertices)
         return ObjectTemplate(
