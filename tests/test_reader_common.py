@@ -221,3 +221,15 @@ def test_nan_frames_pass_through_and_an_all_nan_sequence_is_refused(tmp_path):
     source = BehaveSource(behave, smplh)
     with pytest.raises(UserError, match="no usable body fit"):
         list(source.frames(source.sequences()[0]))
+
+
+def test_the_shipped_open_body_retargets_a_release(behave_tree):
+    if not loading.open_body_file().is_file():
+        pytest.skip("the open body file has not been built yet (hoilgen/body/data/open_body.npz)")
+    root, _, truths = behave_tree
+    source = BehaveSource(root, "open", sequences="Date01_*")
+    frames = list(source.frames(source.sequences()[0]))
+    model = load_body_model("open")
+    assert frames[0].body.betas.shape == (model.num_betas,)
+    lowest = world_vertices(frames, model)[:, :, 2].min(axis=1)
+    assert np.abs(np.median(lowest)) < 0.01 and lowest.min() > -0.06
