@@ -25,8 +25,9 @@ from hoilgen.shards import OBJECT as OBJECT_PART
 
 CONTACT_THRESHOLD = 0.05  # metres (paper S4)
 
-# Triangles are bucketed by bounding radius so one long sliver does not widen every search.
-_RADIUS_BUCKET_RATIO = 2.0
+# Triangles are bucketed by bounding radius so a few long slivers do not widen every search
+# (a body's triangles stay within one bucket; a box's large faces beside small ones do not).
+_RADIUS_BUCKET_RATIO = 4.0
 
 
 def point_triangle_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -106,30 +107,54 @@ def within_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
     if len(points) == 0 or len(faces) == 0:
         return result
 
-    near = np.flatnonzero(_inside_box(points, vertices.min(axis=0) - threshold, vertices.max(axis=0) + threshold))
+    lo, hi = bounds(vertices)
+    near = np.flatnonzero(_inside_box(points, lo - threshold, hi + threshold))
     if len(near) == 0:
         return result
     query = points[near]
-    candidate = _faces_touching_box(vertices, faces, query.min(axis=0) - threshold, query.max(axis=0) + threshold)
+    lo, hi = bounds(query)
+    candidate = _faces_touching_box(vertices, faces, lo - threshold, hi + threshold)
     if len(candidate) == 0:
         return result
 
     tri = vertices[faces[candidate]]  # (C, 3, 3)
-    centre = tri.mean(axis=1)
-    radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
-    query_tree = cKDTree(query)
-    for bucket in _radius_buckets(radius):
-        reach = threshold + radius[bucket].max()
-        pairs = query_tree.sparse_distance_matrix(cKDTree(centre[bucket]), reach, output_type="ndarray")
-        if len(pairs) == 0:
-            continue
-        fi = bucket[pairs["j"]]
-        keep = pairs["v"] < threshold + radius[fi]
-        qi = pairs["i"][keep].astype(np.int64)
-        fi = fi[keep]
-        d = point_triangle_distance(query[qi], tri[fi, 0], tri[fi, 1], tri[fi, 2])
-        result[near[qi[d < threshold]]] = True
+    centre = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3.0
+    offsets = tri - centre[:, None, :]
+    radius = np.sqrt(np.einsum("fkd,fkd->fk", offsets, offsets).max(axis=1))
+    buckets = [(b, cKDTree(centre[b], balanced_tree=False, compact_nodes=False), float(radius[b].max()))
+               for b in _radius_buckets(radius)]
+
+    # Nearest centroid per bucket settles most points: a centroid lies on its triangle (closer than the
+    # threshold: in contact), and no triangle of the bucket is nearer than (nearest centroid - radius).
+    found = np.zeros(len(query), dtype=bool)
+    maybe = np.zeros(len(query), dtype=bool)
+    for _, tree, r in buckets:
+        nearest, _ = tree.query(query, k=1, distance_upper_bound=threshold + r)
+        found |= nearest < threshold
+        maybe |= nearest < threshold + r
+    open_ = np.flatnonzero(maybe & ~found)
+    if len(open_):
+        open_tree = cKDTree(query[open_], balanced_tree=False, compact_nodes=False)
+        for bucket, tree, r in buckets:
+            pairs = open_tree.sparse_distance_matrix(tree, threshold + r, output_type="ndarray")
+            fi = bucket[pairs["j"]]
+            keep = pairs["v"] < threshold + radius[fi]
+            qi, fi = open_[pairs["i"][keep]], fi[keep]
+            qi_open = ~found[qi]
+            qi, fi = qi[qi_open], fi[qi_open]
+            if len(qi):
+                d = point_triangle_distance(query[qi], tri[fi, 0], tri[fi, 1], tri[fi, 2])
+                found[qi[d < threshold]] = True
+    result[near[found]] = True
     return result
+
+
+def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest coordinate per axis of (N, 3) points; column by column, which is an order of
+    magnitude faster than ``points.min(axis=0)`` on a C-ordered array."""
+    lo = np.array([points[:, k].min() for k in range(3)])
+    hi = np.array([points[:, k].max() for k in range(3)])
+    return lo, hi
 
 
 def _inside_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -149,7 +174,7 @@ def _faces_touching_box(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray,
 
 
 def _radius_buckets(radius: np.ndarray) -> list[np.ndarray]:
-    """Indices of triangles grouped so that radii within a group differ by at most a factor of two."""
+    """Indices of triangles grouped so that radii within a group differ by at most :data:`_RADIUS_BUCKET_RATIO`."""
     smallest = max(float(radius.min()), 1e-6)
     level = np.floor(np.log(np.maximum(radius, smallest) / smallest) / np.log(_RADIUS_BUCKET_RATIO)).astype(np.int64)
     order = np.argsort(level, kind="stable")

@@ -203,7 +203,7 @@ class ShardStats:
 
     written: int = 0
     skipped: Counter = field(default_factory=Counter)
-    points: list[int] = field(default_factory=list)
+    points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,8 +264,8 @@ def frame_geometry(
         return "outside_fov"
 
     everything = human_v if obj_v is None else np.concatenate([human_v, obj_v])
-    lo = everything.min(axis=0) - config.window_margin
-    hi = everything.max(axis=0) + config.window_margin
+    lo, hi = labels.bounds(everything)
+    lo, hi = lo - config.window_margin, hi + config.window_margin
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     window = sensors.angular_window(corners, sensor, margin_deg=0.0)
     phase = sensors.random_phase(sensor, _stream(config, frame, "phase"))
@@ -377,7 +377,8 @@ def _finite(*arrays: np.ndarray) -> bool:
 
 def _degenerate(vertices: np.ndarray) -> bool:
     """A mesh with no extent (every vertex in one place) cannot be hit meaningfully."""
-    return bool(np.ptp(vertices, axis=0).max() < 1e-6)
+    lo, hi = labels.bounds(vertices)
+    return bool((hi - lo).max() < 1e-6)
 
 
 def _lifted(frame: Frame, placement: SequencePlacement) -> np.ndarray:
@@ -393,8 +394,9 @@ def _in_vertical_fov(vertices: np.ndarray, sensor: sensors.Sensor) -> bool:
     r = np.hypot(vertices[:, 0], vertices[:, 1])
     lo_el, hi_el = math.inf, -math.inf
     for offset in np.unique(sensor.origin_offsets_m):
-        el = np.degrees(np.arctan2(vertices[:, 2] - offset, r))
-        lo_el, hi_el = min(lo_el, float(el.min())), max(hi_el, float(el.max()))
+        slope = (vertices[:, 2] - offset) / np.maximum(r, 1e-12)  # elevation grows with z / r
+        lo_el = min(lo_el, math.degrees(math.atan(float(slope.min()))))
+        hi_el = max(hi_el, math.degrees(math.atan(float(slope.max()))))
     beams = sensor.elevations_deg
     return bool(np.any((beams >= lo_el) & (beams <= hi_el)))
 
@@ -535,6 +537,7 @@ def render_shard(
 
     models = BodyModels(config.body_model)
     stats = ShardStats()
+    points: list[int] = []
     writer = ShardWriter(
         path, dataset=source.name, source=source.kind, sensor=sensor.to_dict(), fps=float(source.fps),
         generator=generator, objects=objects, n_betas=n_betas,
@@ -555,9 +558,10 @@ def render_shard(
                     continue
                 writer.add(result)
                 stats.written += 1
-                stats.points.append(result.n_points)
+                points.append(result.n_points)
                 if on_frame:
                     on_frame()
+    stats.points = np.asarray(points, dtype=np.int32)
     return stats
 
 

@@ -16,7 +16,6 @@ import os
 import queue
 import re
 import shutil
-import statistics
 import tempfile
 import time
 from collections import Counter
@@ -24,6 +23,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from hoilgen import __version__, raycast, render
 from hoilgen.errors import UserError
@@ -160,18 +161,17 @@ def run_render(
     stats = _run_tasks(tasks, options.workers, on_progress)
 
     skipped: Counter = Counter()
-    points: list[int] = []
+    points = [s.points for s in stats]
     for s in stats:
         skipped.update(s.skipped)
-        points.extend(s.points)
     kept_frames = 0
     for index in sorted(kept):
         shard = open_shard(out / shard_name(index))
-        counts = shard.offsets[1:] - shard.offsets[:-1]
-        points.extend(int(c) for c in counts)
+        points.append(np.diff(shard.offsets).astype(np.int32))
         skipped.update({str(r): int(c) for r, c in shard.attrs.get("skipped", {}).items()})
         kept_frames += shard.n_frames
-    summary_points = (min(points), float(statistics.median(points)), max(points)) if points else None
+    counts = np.concatenate(points) if points else np.zeros(0, np.int32)
+    summary_points = (int(counts.min()), float(np.median(counts)), int(counts.max())) if counts.size else None
     return RenderSummary(
         out=out,
         shards=[out / shard_name(p.index) for p in mine],
@@ -255,19 +255,65 @@ def _settings(generator: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_tasks(tasks: list[ShardTask], workers: int, on_progress: Callable[[int], None] | None) -> list[render.ShardStats]:
+    """Render every task: in this process for one worker, else in ``spawn``-ed worker processes that
+    take shards from a queue (the slowest shard never holds up the others)."""
     if not tasks:
         return []
     if workers == 1 or len(tasks) == 1:
         return [render_task(task, on_progress) for task in tasks]
     context = multiprocessing.get_context("spawn")
-    with _single_threaded_children(), context.Manager() as manager:
-        messages = manager.Queue()
-        with context.Pool(processes=min(workers, len(tasks))) as pool:
-            pending = [pool.apply_async(_pool_task, (task, messages)) for task in tasks]
-            while not all(p.ready() for p in pending):
-                _drain(messages, on_progress, timeout=0.2)
-            _drain(messages, on_progress, timeout=0.0)
-            return [p.get() for p in pending]
+    todo, done = context.Queue(), context.Queue()
+    for item in enumerate(tasks):
+        todo.put(item)
+    n = min(workers, len(tasks))
+    for _ in range(n):
+        todo.put(None)
+    with _single_threaded_children():
+        processes = [context.Process(target=_worker_loop, args=(todo, done), daemon=True) for _ in range(n)]
+        for process in processes:
+            process.start()
+    results: dict[int, render.ShardStats] = {}
+    try:
+        while len(results) < len(tasks):
+            try:
+                kind, payload = done.get(timeout=1.0)
+            except queue.Empty:
+                dead = [p for p in processes if p.exitcode not in (None, 0)]
+                if dead:
+                    raise RuntimeError(f"a render worker died (exit status {dead[0].exitcode})") from None
+                if all(p.exitcode is not None for p in processes):
+                    raise RuntimeError("the render workers stopped before every shard was reported") from None
+                continue
+            if kind == "progress" and on_progress:
+                on_progress(payload)
+            elif kind == "done":
+                index, stats = payload
+                results[index] = stats
+            elif kind == "error":
+                raise payload
+        for process in processes:
+            process.join()
+    finally:
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+                process.join()
+    return [results[i] for i in range(len(tasks))]
+
+
+def _worker_loop(todo: Any, done: Any) -> None:
+    """A worker process: render shards from ``todo`` until the sentinel, report to ``done``."""
+    progress = _Batched(lambda n: done.put(("progress", n)))
+    while (item := todo.get()) is not None:
+        index, task = item
+        try:
+            stats = render_task(task, progress)
+        except Exception as exc:  # reported to the parent, which stops the render
+            progress.flush()
+            done.put(("error", exc))
+            return
+        progress.flush()
+        done.put(("done", (index, stats)))
 
 
 @contextlib.contextmanager
@@ -284,25 +330,6 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-
-
-def _drain(messages: Any, on_progress: Callable[[int], None] | None, timeout: float) -> None:
-    try:
-        while True:
-            n = messages.get(timeout=timeout) if timeout else messages.get_nowait()
-            if on_progress:
-                on_progress(n)
-            timeout = 0.0
-    except queue.Empty:
-        return
-
-
-def _pool_task(task: ShardTask, messages: Any) -> render.ShardStats:
-    counter = _Batched(lambda n: messages.put(n))
-    try:
-        return render_task(task, counter)
-    finally:
-        counter.flush()
 
 
 class _Batched:
