@@ -108,6 +108,106 @@ def body_export_command(
     print(f"wrote {preview.write_ply(posed, out)}")
 
 
+# --- render, inspect shard, export (library: hoilgen.render, hoilgen.workers, hoilgen.inspect) ----------
+
+
+@app.command("render")
+def render_command(
+    dataset: str = typer.Option(..., "--dataset", help="behave, chairs, hodome, omomo or intercap"),
+    out: Path = typer.Option(..., "--out", help="folder for the shards (shard-00000.zarr, ...)"),
+    frames: int = typer.Option(1000, "--frames", help="source frames to render (skipped ones are not replaced)"),
+    beams: int = typer.Option(None, "--beams", help="uniform beams over -25..+3 deg (default 64; or --sensor)"),
+    sensor: str = typer.Option(None, "--sensor", help="sensor preset name or .toml file (see hoilgen sensors)"),
+    seed: int = typer.Option(0, "--seed", help="global seed: same seed, same bytes"),
+    shard_size: int = typer.Option(500, "--shard-size", help="source frames per shard"),
+    workers: int = typer.Option(1, "--workers", help="worker processes"),
+    part: str = typer.Option("1/1", "--part", help="K/N: render only shards K-1, K-1+N, ... (cluster jobs)"),
+    resume: bool = typer.Option(False, "--resume", help="keep complete shards, redo the rest"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace the shards already in --out"),
+    range_min: float = typer.Option(5.0, "--range-min", help="nearest human range, m"),
+    range_max: float = typer.Option(25.0, "--range-max", help="farthest human range, m"),
+    sensor_height: str = typer.Option("1.6,2.0", "--sensor-height", help="mounting height H or LO,HI, m"),
+    object_prob: float = typer.Option(1.0, "--object-prob", help="share of sequences rendered with their object"),
+    wall_prob: float = typer.Option(0.3, "--wall-prob", help="share of sequences with a wall behind the human"),
+    backend: str = typer.Option("auto", "--backend", help="ray casting: open3d, embree or auto"),
+    min_points: int = typer.Option(10, "--min-points", help="skip frames whose human gets fewer points"),
+    root: str = typer.Option(None, "--root", help="dataset release folder (default: procedural source)"),
+    body_model: str = typer.Option("open", "--body-model", help="'open' or a folder of SMPL-family files"),
+) -> None:
+    """Render labelled LiDAR frames of people with objects into Zarr shards."""
+    import os
+
+    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")  # before numpy loads: its small products only contend in threads
+    from tqdm import tqdm
+
+    from hoilgen.render import RenderConfig
+    from hoilgen.workers import RunOptions, parse_part, parse_span, run_render
+
+    config = RenderConfig(
+        dataset=dataset, frames=frames, beams=beams, sensor=sensor, seed=seed, shard_size=shard_size,
+        range_min=range_min, range_max=range_max, sensor_height=parse_span(sensor_height, "--sensor-height"),
+        object_prob=object_prob, wall_prob=wall_prob, backend=backend, min_points=min_points, root=root,
+        body_model=body_model,
+    )
+    options = RunOptions(out=out, workers=workers, part=parse_part(part), resume=resume, overwrite=overwrite)
+    bars: list[tqdm] = []  # opened at the first progress report, after every check has passed
+
+    def progress(n: int) -> None:
+        if not bars:
+            bars.append(tqdm(total=frames, unit="frame", desc="render", smoothing=0.1, leave=False))
+        bars[0].update(n)
+
+    try:
+        summary = run_render(config, options, on_progress=progress)
+    finally:
+        for bar in bars:
+            bar.close()
+    skipped = ", ".join(f"{reason} {n}" for reason, n in summary.skipped.items()) or "none"
+    print(f"frames written:   {summary.written} of {summary.frames_planned}"
+          + (f" ({summary.kept} shard(s) kept from before)" if summary.kept else ""))
+    print(f"frames skipped:   {skipped}")
+    if summary.points_per_frame:
+        lo, median, hi = summary.points_per_frame
+        print(f"points per frame: min {lo}, median {median:g}, max {hi}")
+    print(f"elapsed:          {summary.elapsed:.1f} s ({summary.frames_per_second:.1f} frames/s)")
+    print(f"shards:           {len(summary.shards)} in {summary.out}")
+
+
+inspect_app = console.make_app("inspect", "Look inside rendered data.")
+app.add_typer(inspect_app, name="inspect")
+
+
+@inspect_app.command("shard")
+def inspect_shard_command(
+    path: Path = typer.Argument(..., help="a shard directory"),
+    frame: int = typer.Option(None, "--frame", help="also describe this frame"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON instead of text"),
+    png: Path = typer.Option(None, "--png", help="draw a frame (--frame, default 0) into this PNG"),
+) -> None:
+    """Schema, counts, points per frame, class histogram, contact, keypoint visibility, skipped frames."""
+    import json
+
+    from hoilgen import inspect
+
+    report = inspect.shard_report(path, frame=frame)
+    print(json.dumps(report, indent=2) if as_json else inspect.format_report(report))
+    if png is not None:
+        print(f"wrote {inspect.draw_frame(path, 0 if frame is None else frame, png)}")
+
+
+@app.command("export")
+def export_command(
+    path: Path = typer.Argument(..., help="a shard directory"),
+    frame: int = typer.Option(..., "--frame", help="frame to export"),
+    out: Path = typer.Option(..., "--out", help="PLY file to write"),
+) -> None:
+    """Write one frame's points as a PLY point cloud coloured by part (Open3D, MeshLab and trimesh read it)."""
+    from hoilgen import inspect
+
+    print(f"wrote {inspect.export_ply(path, frame, out)}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``hoilgen`` console script."""
     console.run(app, "hoilgen", argv)
