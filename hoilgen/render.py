@@ -14,12 +14,11 @@ frame, purpose), so the same configuration gives byte-identical arrays whatever 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -102,7 +101,7 @@ class RenderConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON values (tuples as lists)."""
-        out = dataclasses.asdict(self)
+        out = asdict(self)
         out["source_options"] = {k: v for k, v in self.source_options}
         return json_ready(out)
 
@@ -522,9 +521,11 @@ def render_shard(
     path: str | os.PathLike[str],
     generator: dict[str, Any],
     on_frame: Callable[[], None] | None = None,
+    models: BodyModels | None = None,
 ) -> ShardStats:
     """Render one shard's frames into a new shard at ``path`` (written under a temporary name and
-    renamed into place when complete); skipped frames are counted in the shard's ``skipped``."""
+    renamed into place when complete); skipped frames are counted in the shard's ``skipped``.
+    ``models`` may carry body models loaded for earlier shards."""
     sequences = [
         sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor) for piece in plan.slices
     ]
@@ -535,7 +536,7 @@ def render_shard(
     objects = {i: {"name": name, "category": templates[name].category} for name, i in object_ids.items()}
     n_betas = max((f.body.betas.size for _, frames in sequences for f in frames), default=10)
 
-    models = BodyModels(config.body_model)
+    models = models or BodyModels(config.body_model)
     stats = ShardStats()
     points: list[int] = []
     writer = ShardWriter(

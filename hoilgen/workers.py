@@ -29,6 +29,7 @@ import numpy as np
 from hoilgen import __version__, raycast, render
 from hoilgen.errors import UserError
 from hoilgen.shards import open_shard, validate_shard
+from hoilgen.sources.base import Source
 from hoilgen.sources.registry import open_source
 
 SHARD_PATTERN = re.compile(r"^\.?shard-(\d{5,})\.zarr(\.partial|\.replaced)?$")
@@ -158,7 +159,7 @@ def run_render(
     tasks = [ShardTask(config, sensor.to_dict(), p, out / shard_name(p.index), generators[p.index]) for p in todo]
     if on_progress:
         on_progress(sum(p.n_frames for p in mine if p.index in kept))
-    stats = _run_tasks(tasks, options.workers, on_progress)
+    stats = _run_tasks(tasks, options.workers, on_progress, source)
 
     skipped: Counter = Counter()
     points = [s.points for s in stats]
@@ -254,13 +255,16 @@ def _settings(generator: dict[str, Any]) -> dict[str, Any]:
     return {"version": generator.get("version"), "config": config}
 
 
-def _run_tasks(tasks: list[ShardTask], workers: int, on_progress: Callable[[int], None] | None) -> list[render.ShardStats]:
-    """Render every task: in this process for one worker, else in ``spawn``-ed worker processes that
-    take shards from a queue (the slowest shard never holds up the others)."""
+def _run_tasks(
+    tasks: list[ShardTask], workers: int, on_progress: Callable[[int], None] | None, source: Source
+) -> list[render.ShardStats]:
+    """Render every task: in this process (with its already open ``source``) for one worker, else in
+    ``spawn``-ed worker processes that take shards from a queue (a slow shard holds up no other)."""
     if not tasks:
         return []
     if workers == 1 or len(tasks) == 1:
-        return [render_task(task, on_progress) for task in tasks]
+        renderer = Renderer(tasks[0].config, source)
+        return [renderer(task, on_progress) for task in tasks]
     context = multiprocessing.get_context("spawn")
     todo, done = context.Queue(), context.Queue()
     for item in enumerate(tasks):
@@ -304,10 +308,12 @@ def _run_tasks(tasks: list[ShardTask], workers: int, on_progress: Callable[[int]
 def _worker_loop(todo: Any, done: Any) -> None:
     """A worker process: render shards from ``todo`` until the sentinel, report to ``done``."""
     progress = _Batched(lambda n: done.put(("progress", n)))
+    renderer: Renderer | None = None
     while (item := todo.get()) is not None:
         index, task = item
         try:
-            stats = render_task(task, progress)
+            renderer = renderer or Renderer(task.config)
+            stats = renderer(task, progress)
         except Exception as exc:  # reported to the parent, which stops the render
             progress.flush()
             done.put(("error", exc))
@@ -350,11 +356,20 @@ class _Batched:
             self._count = 0
 
 
-def render_task(task: ShardTask, on_progress: Callable[[int], None] | None = None) -> render.ShardStats:
-    """Render one shard from scratch (in this process): open the source, render, write."""
-    config = task.config
-    source = open_source(config.dataset, root=config.root, body_model=config.body_model, seed=config.seed,
-                         **dict(config.source_options))
-    sensor = render.sensors.Sensor.from_dict(task.sensor)
-    tick = (lambda: on_progress(1)) if on_progress else None
-    return render.render_shard(source, task.plan, config, sensor, task.path, task.generator, tick)
+class Renderer:
+    """One process's render of one configuration: the source and body models, opened once and
+    reused for every shard the process renders (sources are deterministic, so reuse changes nothing)."""
+
+    def __init__(self, config: render.RenderConfig, source: Source | None = None) -> None:
+        self.config = config
+        self.source = source or open_source(config.dataset, root=config.root, body_model=config.body_model,
+                                            seed=config.seed, **dict(config.source_options))
+        self.models = render.BodyModels(config.body_model)
+
+    def __call__(self, task: ShardTask, on_progress: Callable[[int], None] | None = None) -> render.ShardStats:
+        if task.config != self.config:
+            raise ValueError("this Renderer belongs to another configuration")
+        sensor = render.sensors.Sensor.from_dict(task.sensor)
+        tick = (lambda: on_progress(1)) if on_progress else None
+        return render.render_shard(self.source, task.plan, self.config, sensor, task.path, task.generator, tick,
+                                   models=self.models)

@@ -22,11 +22,12 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from hoilgen import labels, render, workers
+from hoilgen import labels, raycast, render, workers
 from hoilgen.sources.registry import open_source
 
 
@@ -134,7 +135,7 @@ def _cli_render(config: render.RenderConfig, out: Path, n_workers: int) -> float
 def run(quick: bool) -> dict:
     n_frames = 160 if quick else 640
     config = render.RenderConfig(dataset="behave", frames=n_frames, shard_size=n_frames // 4, seed=1)
-    config = render.RenderConfig(**{**config.__dict__, "backend": workers._resolve_backend("auto")})
+    config = replace(config, backend=raycast.available_backends()[0])
     tmp = Path(tempfile.mkdtemp(prefix="bench-render-"))
     try:
         e2e = {n: _cli_render(config, tmp / f"w{n}", n) for n in (1, 2)}
@@ -165,7 +166,7 @@ def run(quick: bool) -> dict:
         trimesh_fps = k / (time.perf_counter() - t)
 
         rss = []
-        long_config = render.RenderConfig(**{**config.__dict__, "frames": 2 * n_frames, "shard_size": n_frames // 8})
+        long_config = replace(config, frames=2 * n_frames, shard_size=n_frames // 8)
         shard_frames = long_config.shard_size
         seen = [0]
 
