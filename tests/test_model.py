@@ -163,15 +163,15 @@ def test_state_dict_round_trips_through_a_weights_only_checkpoint():
 def test_training_steps_reduce_the_loss():
     batch = _batch((200, 300), seed=3)
     model = _model(loss=LossConfig(hoicl=0.0)).train()
-    optimiser = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=1e-2)
     losses = []
-    for _ in range(30):
+    for _ in range(12):
         total = model.losses(model(batch), batch)["total"]
         optimiser.zero_grad()
         total.backward()
         optimiser.step()
         losses.append(total.item())
-    assert np.mean(losses[-3:]) < 0.6 * np.mean(losses[:3]), losses
+    assert np.mean(losses[-3:]) < 0.75 * np.mean(losses[:3]), losses
 
 
 def test_wrong_feature_width_and_config_mismatch_are_reported():

@@ -96,13 +96,38 @@ def _hoil(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=RECIPES.parent)
 
 
-def test_hoil_info_prints_parameters_per_component():
-    proc = _hoil("info", "recipes/pretrain_cpu.toml")
+TINY_RECIPE = """
+[model.backbone]
+enc_depths = [1, 1]
+enc_channels = [8, 16]
+enc_heads = [1, 2]
+enc_patch_size = [32, 32]
+dec_depths = [1]
+dec_channels = [8]
+dec_heads = [1]
+dec_patch_size = [32]
+[model.heads]
+feature_dim = 16
+embed_dim = 8
+[data]
+features = ["coord", "intensity"]
+[loss]
+hoicl = 0.0
+"""
+
+
+def test_hoil_info_prints_parameters_per_component(tmp_path):
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text(TINY_RECIPE)
+    proc = _hoil("info", str(recipe))
     assert proc.returncode == 0, proc.stderr
+    assert "coord, intensity (4 channels)" in proc.stdout
     lines = {line.split()[0]: line.split()[1] for line in proc.stdout.splitlines()[4:]}
     assert {"ptv3.encoder", "cppool", "keypoint_decoder", "point_heads", "total"} <= set(lines)
     parts = sum(int(v.replace(",", "")) for k, v in lines.items() if k != "total")
     assert parts == int(lines["total"].replace(",", ""))
+    expected = hoil_model.build_model(load_recipe(recipe)).parameter_counts()["total"]
+    assert int(lines["total"].replace(",", "")) == expected
 
 
 def test_hoil_info_reports_a_bad_recipe_in_one_line(tmp_path):
