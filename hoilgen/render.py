@@ -194,6 +194,7 @@ class PosedFrame:
     vertices: np.ndarray  # (V, 3)
     joints24: np.ndarray  # (24, 3)
     rest_pelvis: np.ndarray  # (3,) pelvis at zero pose and zero translation
+    closed: bool = False  # the body mesh is closed and consistently wound (see scene.visible_faces)
 
 
 @dataclass
@@ -221,12 +222,22 @@ class FrameGeometry:
     boxes: tuple[Box, ...]
     rays: sensors.Rays
     farthest: float  # range of the farthest human or object vertex
+    human_cast: np.ndarray  # indices of the human faces the rays are cast against
+    object_cast: np.ndarray | None
 
     @property
     def meshes(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Human (geometry 0) and, if present, object (geometry 1)."""
+        """Human (geometry 0) and, if present, object (geometry 1): the whole meshes."""
         human = [(self.human_vertices, self.human_faces)]
         return human if self.object_vertices is None else human + [(self.object_vertices, self.object_faces)]
+
+    @property
+    def cast_meshes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The faces that can be first hits (the facing half of closed meshes), same geometry order."""
+        human = [(self.human_vertices, self.human_faces[self.human_cast])]
+        if self.object_vertices is None:
+            return human
+        return human + [(self.object_vertices, self.object_faces[self.object_cast])]
 
 
 def frame_geometry(
@@ -235,9 +246,11 @@ def frame_geometry(
     context: SequenceContext,
     sensor: sensors.Sensor,
     config: RenderConfig,
+    template_closed: bool = False,
 ) -> FrameGeometry | str:
     """Place one posed frame in front of the sensor and pick its rays; a skip reason instead when the
-    input is not finite, a mesh is degenerate, or the human is outside the vertical field of view."""
+    input is not finite, a mesh is degenerate, or the human is outside the vertical field of view.
+    Closed meshes (``posed.closed``, ``template_closed``) are cast against their facing half only."""
     frame = posed.frame
     body = frame.body
     if not (_finite(body.pose, body.betas, body.transl, frame.to_world) and (frame.object is None or _finite(frame.object.pose))):
@@ -272,20 +285,29 @@ def frame_geometry(
     if len(rays) == 0:
         return "outside_fov"
     ground, boxes = _background_in_sensor_frame(placement, sensor_pose)
+    heights = sensor.origin_offsets_m
+    faces = posed.model.faces
     return FrameGeometry(
         frame=frame, sensor_pose=sensor_pose, native_to_world=native_to_world,
-        human_vertices=human_v, human_faces=posed.model.faces, joints=posed.joints24 @ rot.T + shift,
+        human_vertices=human_v, human_faces=faces, joints=posed.joints24 @ rot.T + shift,
         object_vertices=obj_v, object_faces=obj_f, ground=ground, boxes=boxes, rays=rays,
         farthest=float(np.sqrt((everything * everything).sum(axis=1).max())),
+        human_cast=scene.visible_faces(human_v, faces, heights) if posed.closed else np.arange(len(faces)),
+        object_cast=None if obj_v is None else (
+            scene.visible_faces(obj_v, obj_f, heights) if template_closed else np.arange(len(obj_f))),
     )
 
 
 def cast_rays(geometry: FrameGeometry, backend: str) -> scene.Hits:
     """First hit of every ray: the mesh scene (a BVH over human and object) or the analytic background."""
     rays = geometry.rays
-    hits = raycast.build_scene(geometry.meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
+    hits = raycast.build_scene(geometry.cast_meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
+    face = np.full(len(hits.face), -1, dtype=np.int64)
+    for g, cast in enumerate((geometry.human_cast, geometry.object_cast)[: len(geometry.cast_meshes)]):
+        on = hits.geometry == g
+        face[on] = cast[hits.face[on]]  # back to the whole mesh's face numbers
     background_t = scene.intersect_background(rays.origins, rays.directions, geometry.ground, geometry.boxes)
-    return scene.nearest_hits(hits.t, hits.geometry, hits.face, background_t)
+    return scene.nearest_hits(hits.t, hits.geometry, face, background_t)
 
 
 def vertex_contact(geometry: FrameGeometry, threshold: float) -> tuple[np.ndarray, np.ndarray | None]:
@@ -304,11 +326,12 @@ def render_frame(
     sensor: sensors.Sensor,
     config: RenderConfig,
     n_betas: int,
+    template_closed: bool = False,
 ) -> FrameRecord | str:
     """Render one posed frame into a shard record; a skip reason (one of :data:`SKIP_REASONS`) instead
     when it cannot or should not be written. ``object_id`` keys the shard's objects table; betas are
     zero-padded to the shard's ``n_betas``."""
-    geometry = frame_geometry(posed, template, context, sensor, config)
+    geometry = frame_geometry(posed, template, context, sensor, config, template_closed)
     if isinstance(geometry, str):
         return geometry
     frame, rays = geometry.frame, geometry.rays
@@ -481,8 +504,10 @@ def pose_frames(frames: list[Frame], models: Callable[[Frame], BodyModel]) -> It
         with np.errstate(invalid="ignore", over="ignore"):
             out = model.forward(pose, betas[:, : model.num_betas], transl, expression=expression)
             rest = model.rest_joints(betas[:, : model.num_betas])[:, 0]
+        closed = models.closed(model)
         for k, frame in enumerate(batch):
-            yield PosedFrame(frame=frame, model=model, vertices=out.vertices[k], joints24=out.joints24[k], rest_pelvis=rest[k])
+            yield PosedFrame(frame=frame, model=model, vertices=out.vertices[k], joints24=out.joints24[k],
+                             rest_pelvis=rest[k], closed=closed)
         i = j
 
 
@@ -497,6 +522,13 @@ class BodyModels:
     def __init__(self, body_model: str) -> None:
         self._user = body_model
         self._loaded: dict[tuple[str, str, str], BodyModel] = {}
+        self._closed: dict[int, bool] = {}
+
+    def closed(self, model: BodyModel) -> bool:
+        """Whether ``model``'s mesh is closed and consistently wound (checked once per model)."""
+        if id(model) not in self._closed:
+            self._closed[id(model)] = scene.is_closed(model.faces)
+        return self._closed[id(model)]
 
     def __call__(self, frame: Frame) -> BodyModel:
         body = frame.body
@@ -532,6 +564,7 @@ def render_shard(
     names = sorted({f.object.template for context, frames in sequences if context.object_kept
                     for f in frames if f.object is not None})
     templates = {name: source.template(name) for name in names}
+    closed = {name: scene.is_closed(t.faces) for name, t in templates.items()}
     object_ids = {name: i for i, name in enumerate(names)}
     objects = {i: {"name": name, "category": templates[name].category} for name, i in object_ids.items()}
     n_betas = max((f.body.betas.size for _, frames in sequences for f in frames), default=10)
@@ -553,7 +586,8 @@ def render_shard(
                 if state is not None and context.object_kept:
                     template = templates[state.template]
                 object_id = -1 if template is None else object_ids[template.name]
-                result = render_frame(posed, template, object_id, context, sensor, config, n_betas)
+                result = render_frame(posed, template, object_id, context, sensor, config, n_betas,
+                                      template is not None and closed[template.name])
                 if isinstance(result, str):
                     _skip(writer, stats, result, 1, on_frame)
                     continue

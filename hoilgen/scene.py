@@ -77,3 +77,41 @@ def nearest_hits(mesh_t: np.ndarray, mesh_kind: np.ndarray, mesh_face: np.ndarra
     kind[missed] = MISS
     face[missed] = -1
     return Hits(t=t, kind=kind, face=face)
+
+
+def is_closed(faces: np.ndarray) -> bool:
+    """Whether ``faces`` form closed, consistently wound surfaces: every directed edge appears once and
+    its reverse appears once (each edge joins exactly two faces, which traverse it in opposite ways)."""
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return False
+    n = int(f.max()) + 1
+    start = f.reshape(-1)
+    end = f[:, [1, 2, 0]].reshape(-1)
+    forward = start * n + end
+    if len(np.unique(forward)) != len(forward):
+        return False
+    return bool(np.array_equal(np.sort(forward), np.sort(end * n + start)))
+
+
+def visible_faces(vertices: np.ndarray, faces: np.ndarray, origin_heights: np.ndarray) -> np.ndarray:
+    """Indices of the faces of a *closed* mesh that can be the first hit of a ray from any beam origin
+    ``(0, 0, h)``: those facing at least one origin.
+
+    A ray from outside a closed surface enters it through a face turned towards the ray's origin
+    before it can meet any face turned away, so casting against the facing half gives the same first
+    hits, for about half the BVH build. Orientation (outward or inward normals) is read from the sign
+    of the enclosed volume. Only valid where :func:`is_closed` holds and the origins lie outside.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    normal = np.cross(b - a, c - a)
+    offset = np.einsum("ij,ij->i", normal, a)  # normal . (a - o) = offset - normal_z * h for o = (0, 0, h)
+    heights = np.asarray(origin_heights, dtype=np.float64)
+    lo, hi = float(heights.min()), float(heights.max())
+    towards_lo, towards_hi = offset - normal[:, 2] * lo, offset - normal[:, 2] * hi
+    if offset.sum() >= 0:  # outward normals: a face looks at an origin when normal . (a - o) <= 0
+        facing = np.minimum(towards_lo, towards_hi) <= 0
+    else:
+        facing = np.maximum(towards_lo, towards_hi) >= 0
+    return np.flatnonzero(facing)

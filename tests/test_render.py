@@ -306,3 +306,24 @@ def test_pose_frames_batches_match_single_frames(body):
     # the root joint does not move with its own rotation: pelvis = rest pelvis + translation
     b = batched[0].frame.body
     np.testing.assert_allclose(batched[0].joints24[0], batched[0].rest_pelvis + b.transl, atol=1e-12)
+
+
+def test_casting_only_facing_faces_changes_no_hit(tmp_path):
+    """The open body and the box are closed: the renderer casts their facing halves; same hits as whole meshes."""
+    config = _config("open", frames=4, shard_size=4)
+    source = StandWalkSource(body_model="open", n_sequences=1, frames_per_sequence=4)
+    sensor = render.resolve_sensor(config)
+    models = render.BodyModels("open")
+    plan = render.plan_shards(source.sequences(), 4, 4)[0]
+    context, frames = render.sequence_context(source, plan.slices[0].ref, 0, 4, config, sensor)
+    template = source.template("boxmedium")
+    for posed in render.pose_frames(frames, models):
+        assert posed.closed
+        g = render.frame_geometry(posed, template, context, sensor, config, template_closed=True)
+        assert len(g.human_cast) < 0.6 * len(g.human_faces)
+        whole = replace(g, human_cast=np.arange(len(g.human_faces)), object_cast=np.arange(len(g.object_faces)))
+        a, b = render.cast_rays(g, "auto"), render.cast_rays(whole, "auto")
+        assert (a.kind == 0).sum() > 100 and (a.kind == 1).sum() > 10
+        np.testing.assert_array_equal(a.kind, b.kind)
+        np.testing.assert_array_equal(a.face, b.face)
+        np.testing.assert_array_equal(a.t, b.t)

@@ -70,3 +70,44 @@ def test_nearest_hits_merges_and_prefers_the_mesh_on_ties():
     np.testing.assert_array_equal(hits.kind, [scene.HUMAN, scene.BACKGROUND, scene.BACKGROUND, scene.HUMAN, scene.MISS])
     np.testing.assert_array_equal(hits.face, [10, -1, -1, 30, -1])
     np.testing.assert_array_equal(hits.t, [1.0, 4.0, 7.0, 2.0, np.inf])
+
+
+def test_is_closed():
+    box = trimesh.creation.box()
+    assert scene.is_closed(box.faces)
+    assert not scene.is_closed(box.faces[:-1])  # a hole
+    flipped = box.faces.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert not scene.is_closed(flipped)  # inconsistent winding
+
+
+@pytest.mark.parametrize("inward", [False, True])
+def test_casting_the_facing_half_of_a_closed_mesh_gives_the_same_first_hits(inward):
+    """Culling faces turned away from the sensor changes no first hit (outward or inward wound meshes)."""
+    from hoilgen import raycast
+
+    rng = np.random.default_rng(5)
+    # a closed, non-convex surface: two overlapping spheres (an arm against a torso) plus a torus
+    a = trimesh.creation.icosphere(subdivisions=3, radius=0.3)
+    b = trimesh.creation.icosphere(subdivisions=3, radius=0.15)
+    b.apply_translation([-0.2, 0.25, 0.1])
+    torus = trimesh.creation.torus(0.3, 0.08)
+    torus.apply_translation([0.1, -0.1, 0.5])
+    mesh = trimesh.util.concatenate([a, b, torus])
+    mesh.apply_translation([8.0, 1.0, 0.2])
+    faces = mesh.faces[:, ::-1] if inward else mesh.faces
+    assert scene.is_closed(faces)
+    heights = np.array([0.0, 0.12, 0.2])
+    origins = np.zeros((4000, 3))
+    origins[:, 2] = rng.choice(heights, 4000)
+    target = mesh.vertices[rng.integers(0, len(mesh.vertices), 4000)] + rng.normal(0, 0.05, (4000, 3))
+    dirs = _unit(target - origins)
+    full = raycast.build_scene([(mesh.vertices, faces)]).cast(origins, dirs)
+    kept = scene.visible_faces(mesh.vertices, faces, heights)
+    assert 0.3 * len(faces) < len(kept) < 0.7 * len(faces)
+    half = raycast.build_scene([(mesh.vertices, faces[kept])]).cast(origins, dirs)
+    assert full.hit.mean() > 0.5
+    np.testing.assert_array_equal(full.geometry, half.geometry)
+    hit = full.hit
+    np.testing.assert_array_equal(full.face[hit], kept[half.face[hit]])
+    np.testing.assert_array_equal(full.t, half.t)
