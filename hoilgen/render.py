@@ -301,9 +301,10 @@ def frame_geometry(
 def cast_rays(geometry: FrameGeometry, backend: str) -> scene.Hits:
     """First hit of every ray: the mesh scene (a BVH over human and object) or the analytic background."""
     rays = geometry.rays
-    hits = raycast.build_scene(geometry.cast_meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
+    meshes = geometry.cast_meshes
+    hits = raycast.build_scene(meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
     face = np.full(len(hits.face), -1, dtype=np.int64)
-    for g, cast in enumerate((geometry.human_cast, geometry.object_cast)[: len(geometry.cast_meshes)]):
+    for g, cast in enumerate((geometry.human_cast, geometry.object_cast)[: len(meshes)]):
         on = hits.geometry == g
         face[on] = cast[hits.face[on]]  # back to the whole mesh's face numbers
     background_t = scene.intersect_background(rays.origins, rays.directions, geometry.ground, geometry.boxes)

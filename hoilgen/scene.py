@@ -104,12 +104,16 @@ def visible_faces(vertices: np.ndarray, faces: np.ndarray, origin_heights: np.nd
     of the enclosed volume. Only valid where :func:`is_closed` holds and the origins lie outside.
     """
     v = np.asarray(vertices, dtype=np.float64)
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    normal = np.cross(b - a, c - a)
-    offset = np.einsum("ij,ij->i", normal, a)  # normal . (a - o) = offset - normal_z * h for o = (0, 0, h)
+    x, y, z = (np.ascontiguousarray(v[:, k]) for k in range(3))  # column gathers are the fast ones
+    i, j, k = faces[:, 0], faces[:, 1], faces[:, 2]
+    ax, ay, az = x[i], y[i], z[i]
+    ux, uy, uz = x[j] - ax, y[j] - ay, z[j] - az
+    wx, wy, wz = x[k] - ax, y[k] - ay, z[k] - az
+    nx, ny, nz = uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+    offset = nx * ax + ny * ay + nz * az  # normal . (a - o) = offset - nz * h for o = (0, 0, h)
     heights = np.asarray(origin_heights, dtype=np.float64)
     lo, hi = float(heights.min()), float(heights.max())
-    towards_lo, towards_hi = offset - normal[:, 2] * lo, offset - normal[:, 2] * hi
+    towards_lo, towards_hi = offset - nz * lo, offset - nz * hi
     if offset.sum() >= 0:  # outward normals: a face looks at an origin when normal . (a - o) <= 0
         facing = np.minimum(towards_lo, towards_hi) <= 0
     else:
