@@ -164,6 +164,8 @@ class PointLevel:
         counts = torch.diff(offset, prepend=offset.new_zeros(1))
         if counts.numel() == 0 or bool((counts < 1).any()):
             raise ValueError("every sample of the batch needs at least one point")
+        if int(offset[-1]) != coord.shape[0]:
+            raise ValueError(f"offset ends at {int(offset[-1])} but the batch has {coord.shape[0]} points")
         batch = torch.repeat_interleave(torch.arange(counts.numel(), device=coord.device), counts)
         ser = serialize(grid, batch, orders, depth_for(grid, min_depth))
         return PointLevel(coord, grid, batch, counts, ser, _order_permutation(len(orders), shuffle))

@@ -86,7 +86,7 @@ def _reference_attention(attn: SerializedAttention, feat, level, order_index):
 @pytest.mark.parametrize("order_index", [0, 2])
 def test_serialized_attention_equals_patchwise_reference(order_index):
     torch.manual_seed(0)
-    batch = _batch([30, 120, 9, 70, 15])  # ragged full patches and two short samples of different sizes
+    batch = _batch([30, 120, 2, 70, 8])  # 32, 107, 8, 79, 12 points: ragged full patches, two short
     level = _level(batch)
     attn = SerializedAttention(8, 2, patch_size=16).eval()
     feat = torch.randn(level.n, 8)
@@ -98,7 +98,7 @@ def test_serialized_attention_equals_patchwise_reference(order_index):
 @pytest.mark.parametrize("perturbed_sample", [0, 1, 2, 3])
 def test_attention_never_mixes_samples(perturbed_sample):
     torch.manual_seed(0)
-    batch = _batch([12, 40, 9, 33])  # two short samples share a padded patch tensor; two are ragged
+    batch = _batch([6, 40, 2, 33])  # 12, 51, 8, 35 points: two short samples padded together, two ragged
     level = _level(batch)
     attn = SerializedAttention(8, 2, patch_size=16).eval()
     feat = torch.randn(level.n, 8)
@@ -227,7 +227,10 @@ def test_config_rejects_inconsistent_sizes():
         BackboneConfig(orders=("peano",))
 
 
-def test_empty_sample_is_rejected():
+def test_bad_offsets_are_rejected():
     batch = _batch([50, 60])
+    n = batch["coord"].shape[0]
     with pytest.raises(ValueError, match="at least one point"):
-        PointLevel.from_points(batch["coord"], batch["grid_coord"], torch.tensor([50, 50, 110]), ORDERS)
+        PointLevel.from_points(batch["coord"], batch["grid_coord"], torch.tensor([20, 20, n]), ORDERS)
+    with pytest.raises(ValueError, match="offset"):
+        PointLevel.from_points(batch["coord"], batch["grid_coord"], torch.tensor([20, n - 1]), ORDERS)
