@@ -51,7 +51,7 @@ def run(quick: bool) -> dict:
     recipe = load_recipe(RECIPES / "pretrain_paper.toml")
     torch.manual_seed(0)
     model = build_model(recipe).to(device)
-    single = _to(make_batch(np.random.default_rng(0), [2100], object_prob=1.0), device)
+    single = _to(make_batch(np.random.default_rng(0), [1900], object_prob=1.0), device)  # ≈2k points
     warmup, iterations = (3, 10) if quick else (10, 50)
     results: dict = {
         "device": torch.cuda.get_device_name(device),
