@@ -2,9 +2,12 @@
 
 Contact follows the paper's supplement (S4): a mesh vertex is in contact when its distance to the
 *surface* of the other mesh (human -> object and object -> human) is below a threshold (5 cm).
-Distances are exact point-to-triangle distances, computed only where they can matter: query
-vertices inside the other mesh's bounding box grown by the threshold, against the triangles whose
-bounding sphere reaches within the threshold (found with a KD-tree over triangle centres).
+The decision is exact and computed only where it can matter: query vertices inside the other
+mesh's bounding box grown by the threshold, against the triangles inside the queries' box; the
+nearest triangle centroid (a KD-tree query) settles most vertices at once (a centroid lies on its
+triangle; no triangle is nearer than its centroid minus its bounding radius), and only the rest get
+exact point-to-triangle distances. In float64, the same on both ray-casting backends; measured
+beside Open3D's ``compute_distance`` on the same frames in ``tests/bench/render.py``.
 
 Vertex -> face rule: a face is in contact when at least two of its three vertices are (majority).
 Measured against the exact 5 cm surface band (area of each face within 5 cm of the other mesh,

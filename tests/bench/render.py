@@ -1,7 +1,9 @@
 """End-to-end render throughput beside its floor and a plain trimesh pipeline, measured side by side.
 
-- ``end_to_end``: ``hoilgen.workers.run_render`` with the default 64-beam sensor (1 and 2 workers):
-  source frames, LBS, placement, rays, casting, background, noise, contact, labels, Zarr writing.
+- ``end_to_end``: ``hoilgen render`` in a fresh process with the default 64-beam sensor (1 and 2
+  workers): source frames, LBS, placement, rays, casting, background, noise, contact, labels, Zarr
+  writing. Reported as wall-clock rate for N frames (start-up included) and as the marginal rate
+  N / (t(2N) - t(N)), in which process start-up and imports cancel.
 - ``floor``: for the same frames, only what no renderer can skip: the per-frame scene build (BVH of
   human + object), casting the same window rays (plus the analytic background) and the contact
   distance queries, in one process.
@@ -133,13 +135,16 @@ def _cli_render(config: render.RenderConfig, out: Path, n_workers: int) -> float
 
 
 def run(quick: bool) -> dict:
-    n_frames = 160 if quick else 640
-    config = render.RenderConfig(dataset="behave", frames=n_frames, shard_size=n_frames // 4, seed=1)
+    n_frames = 100 if quick else 500
+    config = render.RenderConfig(dataset="behave", frames=n_frames, shard_size=n_frames // 2, seed=1)
     config = replace(config, backend=raycast.available_backends()[0])
+    double = replace(config, frames=2 * n_frames)
     tmp = Path(tempfile.mkdtemp(prefix="bench-render-"))
     try:
-        e2e = {n: _cli_render(config, tmp / f"w{n}", n) for n in (1, 2)}
-        summary = workers.run_render(config, workers.RunOptions(out=tmp / "w1", resume=True))  # all kept: stats only
+        # wall time of `hoilgen render` as a user runs it (fresh process: imports, source, writing), and the
+        # marginal rate (2N frames minus N frames: start-up cancels), with 1 and 2 workers
+        wall = {(n, c.frames): _cli_render(c, tmp / f"w{n}-{c.frames}", n) for n in (1, 2) for c in (config, double)}
+        summary = workers.run_render(config, workers.RunOptions(out=tmp / f"w1-{n_frames}", resume=True))  # stats only
         frames_done = summary.written + sum(summary.skipped.values())
 
         geometries = _geometries(config)
@@ -166,7 +171,7 @@ def run(quick: bool) -> dict:
         trimesh_fps = k / (time.perf_counter() - t)
 
         rss = []
-        long_config = replace(config, frames=2 * n_frames, shard_size=n_frames // 8)
+        long_config = replace(config, frames=2 * n_frames, shard_size=n_frames // 8)  # 16 shards
         shard_frames = long_config.shard_size
         seen = [0]
 
@@ -177,8 +182,8 @@ def run(quick: bool) -> dict:
 
         workers.run_render(long_config, workers.RunOptions(out=tmp / "long", workers=1), on_progress=sample_rss)
 
-        fps1 = frames_done / e2e[1]
-        fps2 = frames_done / e2e[2]
+        fps1, fps2 = (frames_done / wall[(n, n_frames)] for n in (1, 2))
+        marginal1, marginal2 = (n_frames / (wall[(n, 2 * n_frames)] - wall[(n, n_frames)]) for n in (1, 2))
         floor_fps = len(geometries) / floor_s
         rays = [len(g.rays) for g in geometries]
         return {
@@ -187,15 +192,19 @@ def run(quick: bool) -> dict:
             "rays_per_frame": {"min": min(rays), "median": statistics.median(rays), "max": max(rays)},
             "points_per_frame": dict(zip(("min", "median", "max"), summary.points_per_frame or (0, 0, 0))),
             "skipped": summary.skipped,
-            "end_to_end_fps": {"workers_1": round(fps1, 1), "workers_2": round(fps2, 1)},
+            "end_to_end_fps_wall": {"workers_1": round(fps1, 1), "workers_2": round(fps2, 1),
+                                    "frames": n_frames, "includes": "process start, imports, source, writing"},
+            "end_to_end_fps_marginal": {"workers_1": round(marginal1, 1), "workers_2": round(marginal2, 1)},
             "floor_fps_1_process": round(floor_fps, 1),
-            "ratio_e2e1_to_floor": round(fps1 / floor_fps, 3),
-            "ratio_e2e2_to_floor_on_2_cores": round(fps2 / (2 * floor_fps), 3),
+            "ratio_marginal_1_worker_to_floor": round(marginal1 / floor_fps, 3),
+            "ratio_marginal_2_workers_to_floor_on_2_cores": round(marginal2 / (2 * floor_fps), 3),
+            "ratio_marginal_2_workers_to_floor_1_process": round(marginal2 / floor_fps, 3),
             "contact_ms_per_frame": {"numpy_kdtree_plus_combined_bvh": round(1e3 * numpy_s, 2),
                                      "open3d_per_mesh_scenes": round(1e3 * open3d_s, 2),
                                      "identical_labels_on_8_frames": bool(agree)},
             "trimesh_pipeline_fps": round(trimesh_fps, 3),
-            "speedup_vs_trimesh": {"workers_1": round(fps1 / trimesh_fps, 1), "workers_2": round(fps2 / trimesh_fps, 1)},
+            "speedup_vs_trimesh": {"wall_workers_1": round(fps1 / trimesh_fps, 1),
+                                   "marginal_workers_2": round(marginal2 / trimesh_fps, 1)},
             "rss_mb_after_each_shard": rss,
             "rss_growth_mb_after_first_two_shards": round(rss[-1] - rss[1], 1) if len(rss) > 2 else None,
             "targets": {"fps_at_least": 60, "ratio_to_floor_at_least": 0.5, "speedup_vs_trimesh_at_least": 30},
