@@ -48,8 +48,8 @@ class BackboneConfig:
 
     def __post_init__(self) -> None:
         stages = len(self.enc_depths)
-        if stages < 1:
-            raise UserError("model.backbone.enc_depths: need at least one stage")
+        if stages < 2:
+            raise UserError("model.backbone.enc_depths: need at least two stages (the U-Net pools at least once)")
         for name in ("enc_channels", "enc_heads", "enc_patch_size"):
             if len(getattr(self, name)) != stages:
                 raise UserError(f"model.backbone.{name}: expected {stages} entries (one per encoder stage)")
@@ -456,8 +456,7 @@ class PTv3(nn.Module):
 
     @property
     def out_channels(self) -> int:
-        c = self.config
-        return c.dec_channels[0] if c.dec_channels else c.enc_channels[-1]
+        return self.config.dec_channels[0]
 
     def make_level(self, coord: torch.Tensor, grid: torch.Tensor, offset: torch.Tensor) -> PointLevel:
         """Level 0 for this backbone: its orders, enough depth for every pooling, shuffled in training."""

@@ -225,6 +225,9 @@ def test_config_rejects_inconsistent_sizes():
         BackboneConfig(dec_channels=(64, 64, 128))
     with pytest.raises(UserError, match="model.backbone.orders"):
         BackboneConfig(orders=("peano",))
+    with pytest.raises(UserError, match="at least two stages"):
+        BackboneConfig(enc_depths=(2,), enc_channels=(32,), enc_heads=(2,), enc_patch_size=(64,), dec_depths=(),
+                       dec_channels=(), dec_heads=(), dec_patch_size=())
 
 
 def test_bad_offsets_are_rejected():
