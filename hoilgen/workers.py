@@ -97,11 +97,11 @@ class RenderSummary:
     points_per_frame: tuple[int, float, int] | None
     elapsed: float
     frames_planned: int
+    rendered: int  # frames rendered by this run (written or skipped), kept shards not counted
 
     @property
     def frames_per_second(self) -> float:
-        done = self.written + sum(self.skipped.values())
-        return done / self.elapsed if self.elapsed > 0 else 0.0
+        return self.rendered / self.elapsed if self.elapsed > 0 else 0.0
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,10 @@ def run_render(
         )
     if options.overwrite:
         for entry in leftovers:
-            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+            if entry.is_dir():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
     kept = _keep_complete(out, mine, generators) if options.resume else set()
 
     todo = [p for p in mine if p.index not in kept]
@@ -182,16 +185,20 @@ def run_render(
         points_per_frame=summary_points,
         elapsed=time.perf_counter() - start,
         frames_planned=sum(p.n_frames for p in mine),
+        rendered=sum(s.written + sum(s.skipped.values()) for s in stats),
     )
 
 
 def _resolve_backend(backend: str) -> str:
-    if backend != "auto":
-        return backend
+    """``auto`` -> the primary backend that imports here; a named one must import."""
     available = raycast.available_backends()
-    if not available:
-        raise UserError("no ray-casting backend can be imported (neither open3d nor embreex)")
-    return available[0]
+    if backend == "auto":
+        if not available:
+            raise UserError("no ray-casting backend can be imported (neither open3d nor embreex)")
+        return available[0]
+    if backend not in available:
+        raise UserError(f"--backend {backend} cannot be imported here; available: {', '.join(available) or 'none'}")
+    return backend
 
 
 def _prepare_out(out: Path) -> Path:
