@@ -1,7 +1,8 @@
 """CPU speed and memory of the HOIL network on the CPU recipe's batch.
 
-Figures (medians over repeats): forward in eval mode (no grad), and a training step's forward +
-losses + backward, for a batch of ``data.batch_size`` synthetic person clouds of 200–2000 points;
+Figures (medians over repeats), at one thread and at torch's default thread count: forward in eval
+mode (no grad), and a training step's forward + losses + backward, for a batch of
+``data.batch_size`` synthetic person clouds of 200–2000 points;
 CPPool's forward beside PTv3 max pooling (same batch, one process, runs interleaved: a ratio);
 parameter counts of both recipes. Memory is the peak resident-set growth (``resource`` ``ru_maxrss`` delta) of a fresh
 subprocess per measurement, from after model and batch creation to after the timed runs, so it
@@ -100,43 +101,50 @@ def measure(kind: str, quick: bool) -> dict:
     return {**info, "ms": ms, "peak_rss_delta_mib": round((rss_after - rss_before) / 1024, 1)}
 
 
-def _in_subprocess(kind: str, quick: bool) -> dict:
-    args = [sys.executable, "-m", "tests.bench.model", "--measure", kind] + (["--quick"] if quick else [])
-    proc = subprocess.run(args, capture_output=True, text=True, check=True, cwd=RECIPES.parent)
+def _in_subprocess(kind: str, quick: bool, threads: int) -> dict:
+    args = [sys.executable, "-m", "tests.bench.model", "--measure", kind, "--threads", str(threads)]
+    proc = subprocess.run(args + (["--quick"] if quick else []), capture_output=True, text=True, check=True,
+                          cwd=RECIPES.parent)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def run(quick: bool) -> dict:
     from hoil_model import build_model, load_recipe
 
-    forward = _in_subprocess("forward", quick)
-    ratio = _in_subprocess("pooling_ratio", quick)
-    train = _in_subprocess("train_step", quick)
+    threads = torch.get_num_threads()
+    results: dict = {"recipe": "recipes/pretrain_cpu.toml"}
+    for n in sorted({1, threads}):  # one thread as well: on a loaded machine it is the steadier figure
+        forward = _in_subprocess("forward", quick, n)
+        train = _in_subprocess("train_step", quick, n)
+        results.update({
+            "batch_size": forward["batch_size"],
+            "points": forward["points"],
+            f"forward_ms_{n}t": forward["ms"],
+            f"forward_peak_rss_delta_mib_{n}t": forward["peak_rss_delta_mib"],
+            f"train_step_ms_{n}t": train["ms"],
+            f"train_step_peak_rss_delta_mib_{n}t": train["peak_rss_delta_mib"],
+            f"train_points_per_s_{n}t": round(train["points"] / (train["ms"] / 1000)),
+        })
+    ratio = _in_subprocess("pooling_ratio", quick, threads)
     counts = {name: build_model(load_recipe(RECIPES / f"pretrain_{name}.toml")).parameter_counts()["total"]
               for name in ("cpu", "paper")}
-    return {
-        "recipe": "recipes/pretrain_cpu.toml",
-        "batch_size": forward["batch_size"],
-        "points": forward["points"],
-        "threads": forward["threads"],
-        "forward_ms": forward["ms"],
-        "forward_peak_rss_delta_mib": forward["peak_rss_delta_mib"],
-        "forward_cppool_ms_side_by_side": ratio["cppool_ms"],
-        "forward_max_pooling_ms_side_by_side": ratio["max_ms"],
+    results.update({
+        f"forward_cppool_ms_side_by_side_{threads}t": ratio["cppool_ms"],
+        f"forward_max_pooling_ms_side_by_side_{threads}t": ratio["max_ms"],
         "cppool_over_max_forward": round(ratio["cppool_ms"] / ratio["max_ms"], 2),
-        "train_step_ms": train["ms"],
-        "train_step_peak_rss_delta_mib": train["peak_rss_delta_mib"],
-        "train_points_per_s": round(train["points"] / (train["ms"] / 1000)),
         "params_cpu_recipe": counts["cpu"],
         "params_paper_recipe": counts["paper"],
         "params_paper_reported": 53_020_000,
         "memory_note": "peak RSS growth of a fresh process during the timed runs (ru_maxrss delta)",
-    }
+    })
+    return results
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(prog="python -m tests.bench.model")
     parser.add_argument("--measure", choices=("forward", "train_step", "pooling_ratio"), required=True)
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
     parser.add_argument("--quick", action="store_true")
     cli = parser.parse_args()
+    torch.set_num_threads(cli.threads)
     print(json.dumps(measure(cli.measure, cli.quick)))
