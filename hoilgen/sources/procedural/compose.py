@@ -153,7 +153,7 @@ def realise(subject: Subject, plan: Plan) -> Motion:
         relaxed_arms(pose, 0.0, 0.0, elbow=plan.elbow)
         for k, side in enumerate(("left", "right")):
             pose = solve_limb(subject.skeleton, pose, pelvis, LEGS[side], plan.feet.ankle[:, k], plan.feet.pole[:, k],
-                              end_rotation=plan.feet.rotation[:, k])
+                              end_rotation=plan.feet.rotation[:, k], rotation_weight=1.0)
 
     lap = np.broadcast_to(np.asarray(plan.lap, dtype=np.float64), (n,))
     busy = {h.side for h in plan.hands}
@@ -161,8 +161,8 @@ def realise(subject: Subject, plan: Plan) -> Motion:
                                 for side in ("left", "right") if side not in busy and lap.any()]
     for hand in hands:
         pose = _place_hand(subject, pose, pelvis, hand)
-    curl = {h.side: np.where(h.weight > 0, GRIP_CURL * np.clip(h.weight, 0, 1), 0.0) if h.grip else 0.25 * h.weight
-            for h in hands}
+    curl = {h.side: GRIP_CURL * np.clip(h.weight, 0, 1) if h.grip else 0.15 - 0.35 * np.clip(h.weight, 0, 1)
+            for h in hands}  # fingers close round bars, and lift a little off surfaces the palm presses
     curl_fingers(pose, curl.get("left", 0.15), curl.get("right", 0.15))
 
     g_rot, joints = fk(subject.skeleton, pose, pelvis)
@@ -225,7 +225,7 @@ def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: Ha
     rotation = axis_angle_to_matrix(slerp(relaxed_rot, matrix_to_axis_angle(hand.rotation[frames]), w))
     collar = 13 if hand.side == "left" else 14
     solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], ARMS[hand.side], target, hand.pole[frames],
-                        end_rotation=rotation, end_offset=offset, helpers=(collar,))
+                        end_rotation=rotation, end_offset=offset, helpers=(collar,), rotation_weight=0.04)
     out = pose.copy()
     out[frames] = solved
     return out

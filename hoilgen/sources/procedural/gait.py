@@ -15,11 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hoilgen.body.pose import axis_angle_to_matrix
+from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_axis_angle
 from hoilgen.sources.procedural.ik import LEFT_LEG, RIGHT_LEG, UPRIGHT, fk, solve_limb
 from hoilgen.sources.procedural.motion import forward_of, left_of, smooth, smoothstep, yaw_matrix
 from hoilgen.sources.procedural.subject import Subject
 
+TOES = (10, 11)  # SMPL's left and right foot (toe) joints
 DUTY = 0.62  # share of a stride a foot is planted (walking)
 REST_PHASE = 0.06  # a phase in double support: both feet planted (stops happen here)
 
@@ -43,15 +44,17 @@ def step_length(speed: np.ndarray, leg_length: float) -> np.ndarray:
     return np.sqrt(0.39 * np.clip(speed, 0.0, 2.5) * leg_length / 0.82)
 
 
-def stride_phase(speed: np.ndarray, turn_rate: np.ndarray, fps: float, leg_length: float = 0.82) -> tuple[np.ndarray, np.ndarray]:
+def stride_phase(speed: np.ndarray, turn_rate: np.ndarray, fps: float, leg_length: float = 0.82,
+                 step_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Stride phase (T,) and stepping activity (T,) from pelvis speed (m/s) and turn rate (rad/s).
 
-    Steps come at ``speed / step_length`` per second (at least 1.4; 1.6 when turning on the spot).
+    Steps come at ``speed / (step_scale * step_length)`` per second (at least 1.4; 1.6 when turning
+    on the spot); ``step_scale`` below 1 takes shorter, quicker steps (pushing, carrying).
     Every stepping bout is stretched to a whole number of steps, so that it starts and ends in
     double support.
     """
     moving = (speed > 0.05) | (np.abs(turn_rate) > 0.35)
-    walking = np.maximum(speed, 1e-3) / np.maximum(step_length(speed, leg_length), 0.2)
+    walking = np.maximum(speed, 1e-3) / np.maximum(step_scale * step_length(speed, leg_length), 0.2)
     rate = np.where(moving, np.maximum(np.maximum(walking, 1.4), np.where(np.abs(turn_rate) > 0.35, 1.6, 0.0)), 0.0)
     phase = np.full(speed.shape, REST_PHASE)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(int), [0]])))
@@ -67,14 +70,14 @@ def stride_phase(speed: np.ndarray, turn_rate: np.ndarray, fps: float, leg_lengt
 
 
 def plan_feet(subject: Subject, pelvis_xy: np.ndarray, heading: np.ndarray, fps: float,
-              step_width: float = 0.16, lift: float = 0.09) -> Gait:
+              step_width: float = 0.16, lift: float = 0.09, step_scale: float = 1.0) -> Gait:
     """Foot targets that carry a body along ``pelvis_xy`` (T, 2) facing ``heading`` (T,)."""
     n = len(heading)
     t = np.arange(n) / fps
     velocity = np.gradient(pelvis_xy, axis=0) * fps if n > 1 else np.zeros_like(pelvis_xy)
     speed = np.linalg.norm(velocity, axis=1)
     turn = np.gradient(np.unwrap(heading)) * fps if n > 1 else np.zeros(n)
-    phase, activity = stride_phase(smooth(speed, 2.0), smooth(turn, 2.0), fps, subject.leg_length)
+    phase, activity = stride_phase(smooth(speed, 2.0), smooth(turn, 2.0), fps, subject.leg_length, step_scale)
 
     ankle = np.zeros((n, 2, 3))
     yaw = np.zeros((n, 2))
@@ -110,8 +113,8 @@ def reachable_height(subject: Subject, pelvis_xy: np.ndarray, heading: np.ndarra
     """The highest pelvis joint height (T,) at which both legs reach their ankle targets (T, 2, 3).
 
     Each hip sits at its rest offset from the pelvis turned by the heading; a leg reaches 98.5 %
-    of its length, plus what rolling the foot gains (about 6 cm about the ball for a foot behind
-    the hip, 2 cm about the heel for one ahead, see :func:`place_feet`).
+    of its length, plus part of what rolling the foot gains (4 cm about the ball for a foot
+    behind the hip, 1.5 cm about the heel for one ahead, see :func:`place_feet`).
     """
     rest = subject.rest
     turn = yaw_matrix(heading) @ UPRIGHT
@@ -123,7 +126,7 @@ def reachable_height(subject: Subject, pelvis_xy: np.ndarray, heading: np.ndarra
         hip_xy = pelvis_xy + hip_offset[:, :2]
         gap = np.linalg.norm(ankle[:, k, :2] - hip_xy, axis=1)
         ahead = np.sum((ankle[:, k, :2] - hip_xy) * forward_of(heading)[:, :2], axis=1) > 0
-        gain = np.where(ahead, 0.02, 0.06) * np.clip(gap / 0.3, 0.0, 1.0)
+        gain = np.where(ahead, 0.015, 0.04) * np.clip(gap / 0.3, 0.0, 1.0)
         height = ankle[:, k, 2] + np.sqrt(np.maximum(reach**2 - gap**2, 0.0)) + gain - hip_offset[:, 2]
         best = np.minimum(best, height)
     return best
@@ -138,12 +141,15 @@ def foot_rotation(yaw: np.ndarray, pitch: np.ndarray | float = 0.0) -> np.ndarra
 
 
 def place_feet(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, ankle: np.ndarray, yaw: np.ndarray,
-               heel_rise: float = np.deg2rad(45.0), toe_lift: float = np.deg2rad(25.0)) -> np.ndarray:
+               heel_rise: float = np.deg2rad(45.0), toe_lift: float = np.deg2rad(25.0),
+               max_dorsiflexion: float = np.deg2rad(15.0)) -> np.ndarray:
     """``pose`` with both legs put on ankle targets (T, 2, 3), feet flat facing ``yaw`` (T, 2).
 
     Where a flat foot is out of reach, it rolls: about the ball of the foot (the heel rises, up to
     ``heel_rise``) when it is behind the hip, about the heel (the toes lift, up to ``toe_lift``)
-    when it is ahead, as at push-off and heel strike.
+    when it is ahead, as at push-off and heel strike. The heel also rises where a flat foot would
+    need the ankle bent up by more than ``max_dorsiflexion`` (the shin leaning far over the foot
+    late in stance). With the heel up the toes bend back, so they stay on the ground.
     """
     skeleton = subject.skeleton
     _, g_pos = fk(skeleton, pose, pelvis)
@@ -157,14 +163,24 @@ def place_feet(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, ankle: np
         limit = np.where(ahead, -toe_lift, heel_rise)
         pitch = limit.copy()
         for share in np.linspace(1.0, 0.0, 16):  # the smallest roll that reaches wins
-            rot = foot_rotation(yaw[:, k], share * limit)
-            rolled = pivot_world - np.einsum("tij,tj->ti", rot, pivot)
+            rolled = pivot_world - np.einsum("tij,tj->ti", foot_rotation(yaw[:, k], share * limit), pivot)
             fits = np.linalg.norm(rolled - g_pos[:, hip], axis=1) <= reach
             pitch = np.where(fits, share * limit, pitch)
-        rot = foot_rotation(yaw[:, k], pitch)
-        target = pivot_world - np.einsum("tij,tj->ti", rot, pivot)
         pole = forward_of(yaw[:, k]) + [0.0, 0.0, 0.1]
-        out = solve_limb(skeleton, out, pelvis, limb, target, pole, end_rotation=rot)
+        for attempt in range(3):  # as reached, then twice more with the heel up where the ankle runs out
+            rot = foot_rotation(yaw[:, k], pitch)
+            target = pivot_world - np.einsum("tij,tj->ti", rot, pivot)
+            out = solve_limb(skeleton, out, pelvis, limb, target, pole, end_rotation=rot, rotation_weight=1.0)
+            if attempt == 2:
+                break
+            g_rot, _ = fk(skeleton, out, pelvis)
+            needed = matrix_to_axis_angle(np.swapaxes(g_rot[:, limb.mid], 1, 2) @ flat)[:, 0]  # flat foot's ankle x
+            short = -needed > max_dorsiflexion + 1e-3  # the shin leans further over the foot than the ankle bends
+            rise = np.clip(np.maximum(pitch, -needed - max_dorsiflexion), 0.0, heel_rise)
+            pitch = np.where(short, rise, pitch)
+            pivot = np.where(short[:, None], subject.ball[side], pivot)  # the heel comes up about the ball
+            pivot_world = ankle[:, k] + np.einsum("tij,tj->ti", flat, pivot)
+        out[:, TOES[k], 0] = -np.clip(pitch, 0.0, np.deg2rad(60.0))  # toes stay flat while the heel is up
     return out
 
 

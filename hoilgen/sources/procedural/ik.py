@@ -157,12 +157,18 @@ def _about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Effector:
-    """A body point to put on a target: ``joint`` + rest-frame ``offset``, targets (T, 3), weight."""
+    """A body point to put on a target: ``joint`` + rest-frame ``offset``, targets (T, 3), weight.
+
+    With ``rotation`` (T, 3, 3) the joint's world rotation is pulled towards it as well, by
+    ``rotation_weight`` (1 rad of error then weighs like ``sqrt(rotation_weight)`` metres).
+    """
 
     joint: int
     offset: np.ndarray
     target: np.ndarray
     weight: float = 1.0
+    rotation: np.ndarray | None = None
+    rotation_weight: float = 0.01
 
 
 def polish(
@@ -191,14 +197,19 @@ def polish(
     def residual(rv: np.ndarray, frames: np.ndarray) -> np.ndarray:
         g_rot, g_pos = fk(skeleton, rv, root[frames])
         res = [np.sqrt(e.weight) * (point_on(g_rot, g_pos, e.joint, e.offset) - e.target[frames]) for e in effectors]
+        for e in effectors:
+            if e.rotation is not None:  # two columns of the rotation: its axes' directions
+                res.append(np.sqrt(e.rotation_weight) * (g_rot[:, e.joint, :, :2] - e.rotation[frames][:, :, :2]).reshape(-1, 6))
         return np.concatenate(res, axis=1)
 
     eps = 1e-5
     frames = np.arange(len(rotvec))
     lam = np.full(len(rotvec), damping)
     r = residual(rotvec, frames)
+    n_points = 3 * len(effectors)
     for _ in range(iterations):
-        worst = np.sqrt(np.max(np.sum(r.reshape(len(frames), -1, 3) ** 2, axis=-1), axis=1))
+        worst = np.sqrt(np.max(np.sum(r[:, :n_points].reshape(len(frames), -1, 3) ** 2, axis=-1), axis=1))
+        worst = np.maximum(worst, np.abs(r[:, n_points:]).max(axis=1, initial=0.0))
         keep = worst > tolerance
         frames, r = frames[keep], r[keep]
         if frames.size == 0:
@@ -233,14 +244,16 @@ def solve_limb(
     end_offset: np.ndarray | None = None,
     iterations: int = 6,
     helpers: Sequence[int] = (),
+    rotation_weight: float = 0.01,
 ) -> np.ndarray:
     """``rotvec`` (T, 24, 3) with ``limb`` posed so that its end point reaches ``target`` (T, 3).
 
     The end point is the end joint plus ``end_offset`` (rest frame; e.g. the palm centre from the
     wrist). ``end_rotation`` (T, 3, 3), if given, is the end segment's wanted world rotation (a
     hand flat on a handle, a foot flat on the ground); it is reached as far as the end joint's
-    limits allow. ``helpers`` are joints above the limb the final polish may also turn (a
-    collar, to reach a little further). Every joint stays within its anatomical limits.
+    limits allow (the polish weighs 1 rad of it like ``sqrt(rotation_weight)`` metres of
+    position). ``helpers`` are joints above the limb the final polish may also turn (a collar,
+    to reach a little further). Every joint stays within its anatomical limits.
     """
     rotvec = np.array(rotvec, dtype=np.float64).reshape(-1, 24, 3)
     root = np.asarray(root, dtype=np.float64).reshape(-1, 3)
@@ -266,7 +279,7 @@ def solve_limb(
         local_end = np.swapaxes(g_rot[:, limb.mid], -1, -2) @ end_rotation
         rotvec[:, limb.end] = matrix_to_axis_angle(local_end)
         rotvec = clip_to_limits(skeleton, rotvec, (limb.end,))
-    effector = Effector(limb.end, offset, target)
+    effector = Effector(limb.end, offset, target, rotation=end_rotation, rotation_weight=rotation_weight)
     return polish(skeleton, rotvec, root, (*helpers, limb.root, limb.mid, limb.end), [effector], iterations=iterations)
 
 

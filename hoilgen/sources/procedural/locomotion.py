@@ -16,10 +16,10 @@ from hoilgen.sources.procedural.compose import Intent, Motion, Plan, realise
 from hoilgen.sources.procedural.gait import Gait, pelvis_motion, plan_feet, reachable_height
 from hoilgen.sources.procedural.ik import fk
 from hoilgen.sources.procedural.motion import forward_of, left_of, smooth, wander
+from hoilgen.sources.procedural.postures import STAND_FLEX
 from hoilgen.sources.procedural.staging import UP, Setting, grip_on, place_spot_at, pose_matrix, spot_world, walk_path
 from hoilgen.sources.procedural.subject import SPINE3, Subject
 
-STAND_FLEX = 0.025  # the pelvis sits this much below straight legs when standing (soft knees)
 
 
 def _heading0(setting: Setting) -> float:
@@ -47,8 +47,8 @@ def standing_pelvis(subject: Subject, path: np.ndarray, heading: np.ndarray, gai
     height = subject.stand_height - STAND_FLEX - 0.02 * gait.activity - lower
     pelvis = np.concatenate([path, height[:, None]], axis=1) + pelvis_motion(gait, heading)
     ceiling = reachable_height(subject, pelvis[:, :2], heading, gait.ankle)
-    fps_sigma = 2.0
-    pelvis[:, 2] = np.minimum(pelvis[:, 2], smooth(np.minimum(pelvis[:, 2], ceiling), fps_sigma))
+    lowered = smooth(np.minimum(pelvis[:, 2], ceiling - 0.01), 2.0)  # smoothing lifts sharp dips: aim 1 cm low
+    pelvis[:, 2] = np.minimum(np.minimum(pelvis[:, 2], lowered), ceiling)
     return pelvis
 
 

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from hoilgen.objects import ObjectAsset
+from hoilgen.objects import ObjectAsset, rotation_about
 from hoilgen.sources.procedural.compose import FeetPlan, HandPlan, Intent, Motion, Plan, realise
 from hoilgen.sources.procedural.gait import foot_rotation, plan_feet
+from hoilgen.sources.procedural.gait import step_length as gait_step
 from hoilgen.sources.procedural.locomotion import standing_pelvis, stroll
 from hoilgen.sources.procedural.motion import ease, forward_of, keyframes, left_of, smooth, timeline, wander
 from hoilgen.sources.procedural.staging import (
@@ -79,14 +80,16 @@ def _ground_grab(setting: Setting, heading: float, path_xy: np.ndarray) -> tuple
     turn = pose_matrix(np.zeros((1, 3)), np.array([yaw]))[0, :3, :3]
     verts = asset.template.vertices @ turn.T
     fwd = forward_of(np.array([heading]))[0]
-    gap = float(setting.rng.uniform(0.10, 0.18))  # near side against the shins and toes
+    gap = subject.toe_reach + float(setting.rng.uniform(0.02, 0.06))  # near side just beyond the toes
     offset = gap - float(np.min(verts @ fwd))
     xy = path_xy + offset * fwd[:2]
     obj = on_ground(asset, np.tile(xy, (n, 1)), np.full(n, yaw))
     grips = 0.5 * (asset.spots["grip_left"].position + asset.spots["grip_right"].position)
     grip_world = turn @ grips
     reach_forward = offset + float(grip_world @ fwd)
-    return obj, offset, crouch(subject, float(grips[2]), reach_forward)
+    far = offset + float(np.max(verts @ fwd)) - float(np.min(verts @ fwd))
+    clear = (gap, far, float(asset.template.vertices[:, 2].max()))  # keep the head out of the object
+    return obj, offset, crouch(subject, float(grips[2]), reach_forward, clear)
 
 
 def lift(setting: Setting) -> Motion:
@@ -186,8 +189,8 @@ def overhead(setting: Setting) -> Motion:
     lifted[:, 2, 3] = head_top + float(rng.uniform(0.05, 0.15)) - bottom
     centre = 0.5 * (asset.template.vertices.min(axis=0) + asset.template.vertices.max(axis=0))
     lifted[:, :3, 3] -= np.einsum("tij,j->ti", lifted[:, :3, :3], [centre[0], centre[1], 0.0])
-    obj = chest.copy()
-    obj[:, :3, 3] = lerp(chest[:, :3, 3], lifted[:, :3, 3], up)
+    obj = chest.copy()  # up and over: the object passes in front of the face, not through it
+    obj[:, :3, 3] = lerp(chest[:, :3, 3], lifted[:, :3, 3], up) + (0.25 * np.sin(np.pi * up))[:, None] * forward_of(heading)
     hands = two_hands(asset, obj, heading, np.ones(n), fingers=forward_of(heading) + 1.5 * UP * up[:, None])
     for hand, (side, sign) in zip(hands, SIDES):  # elbows go out and forward as the arms rise
         object.__setattr__(hand, "pole", elbow_pole(heading, side, down=0.6 * (1 - up[:, None]) - 0.2, back=0.4 - 0.6 * up[:, None]))
@@ -197,16 +200,16 @@ def overhead(setting: Setting) -> Motion:
     return realise(subject, plan)
 
 
-def _push_reach(subject: Subject, spot_height: float) -> tuple[float, float]:
-    """Trunk lean (rad) and how far ahead of the pelvis the hands are when pushing at a height."""
-    rest = subject.rest
-    trunk = float(np.linalg.norm(0.5 * (rest[16] + rest[17]) - rest[0]))
-    lean = 0.2 + 0.45 * float(np.clip((subject.stand_height + 0.1 - spot_height) / 0.6, 0.0, 1.0))
-    shoulder_z = subject.stand_height - 0.04 + trunk * np.cos(lean)
-    drop = shoulder_z - spot_height
-    arm = 0.85 * subject.arm_length
-    ahead = trunk * np.sin(lean) + np.sqrt(max(arm**2 - drop**2, 0.1 * arm**2))
-    return lean, ahead
+def reach_ahead(subject: Subject, height: float, max_flex: float = np.deg2rad(70.0),
+                nearest: float = 0.35) -> tuple[float, Crouch]:
+    """How far ahead of the ankles the hands go when pushing or leaning at ``height`` (at least
+    ``nearest``), and the posture: the furthest reach (arms out in front) the body makes without
+    bending past ``max_flex``."""
+    options = [(f, crouch(subject, height, f)) for f in np.linspace(nearest, nearest + 0.5, 11)]
+    good = [(f, c) for f, c in options if c.gap <= 0.02 and c.pitch + c.spine <= max_flex]
+    if good:
+        return good[-1]
+    return min(options, key=lambda fc: abs(fc[1].gap))
 
 
 def _slide(setting: Setting, backwards: bool) -> Motion:
@@ -218,23 +221,23 @@ def _slide(setting: Setting, backwards: bool) -> Motion:
     heading0 = float(rng.uniform(-np.pi, np.pi))
     path, heading, _ = walk_path(setting, heading0 + (np.pi if backwards else 0.0), speed, start, stop,
                                  float(rng.uniform(-0.2, 0.2)), backwards=backwards)
-    gait = plan_feet(subject, path, heading, fps, step_width=0.2)
-    pelvis = standing_pelvis(subject, path, heading, gait)
+    gait = plan_feet(subject, path, heading, fps, step_width=0.2, step_scale=0.7)
     spots = ("push_left", "push_right")
-    spot_z = float(np.mean([asset.spots[s].position[2] for s in spots]))
-    lean, ahead = _push_reach(subject, spot_z)
-    fwd = forward_of(heading)
-    push_x = float(np.mean([asset.spots[s].position[0] for s in spots]))
-    yaw = heading
-    target = np.concatenate([path, np.zeros((n, 1))], axis=1) + ahead * fwd
-    obj = pose_matrix(target - np.einsum("tij,j->ti", pose_matrix(np.zeros((n, 3)), yaw)[:, :3, :3], [push_x, 0.0, 0.0]), yaw)
+    spot = 0.5 * (asset.spots[spots[0]].position + asset.spots[spots[1]].position)
+    near_face = float(asset.template.vertices[:, 0].min())
+    # the leading toes (half a short step plus the foot ahead of the ankle) stay clear of the object
+    toes = 0.5 * 0.7 * float(gait_step(np.array(speed), subject.leg_length)) + float(subject.ball["left"][2]) + 0.08
+    ahead, posture = reach_ahead(subject, float(spot[2]), nearest=toes + float(spot[0]) - near_face)
     t = setting.t
     reach = ease((t - 0.2) / 0.6) * (1.0 - ease((t - (duration - 0.5)) / 0.4))
-    hands = two_hands(asset, obj, heading, reach, spots=spots, fingers=UP + 0.0 * fwd)
-    sign = -1.0 if backwards else 1.0
-    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis - 0.05 * lean * fwd, gait=gait,
-                pelvis_pitch=sign * 0.3 * lean * reach, spine_flex=(0.7 * lean if not backwards else 0.1) * reach,
-                head_pitch=-0.15 * lean, hands=hands, object_pose=obj, step_width=0.2,
+    fwd = forward_of(heading)
+    turn = pose_matrix(np.zeros((n, 3)), heading)[:, :3, :3]
+    origin = np.concatenate([path, np.zeros((n, 1))], axis=1) + ahead * fwd
+    obj = pose_matrix(origin - np.einsum("tij,j->ti", turn, [spot[0], spot[1], 0.0]), heading)
+    hands = two_hands(asset, obj, heading, reach, spots=spots, fingers=UP + 0.3 * fwd)
+    pelvis, pitch, flex = _posture(subject, path, heading, gait, reach, posture)
+    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, pelvis_pitch=pitch, spine_flex=flex,
+                head_pitch=0.1 - 0.3 * (pitch + flex), hands=hands, object_pose=obj, step_width=0.2,
                 intents=_intents(spots, reach > 0.99))
     return realise(subject, plan)
 
@@ -269,7 +272,8 @@ def carry_pole(setting: Setting) -> Motion:
     for side, sign in SIDES:
         name = f"grip_{side}"
         bar, _, axis = spot_world(asset, name, obj)
-        hands.append(grip_on(side, bar, axis, fwd, grab, elbow_pole(heading, side)))
+        palm = -sign * left + 0.5 * fwd  # a handshake grip from the pole's side, thumb up
+        hands.append(grip_on(side, bar, axis, palm, grab, elbow_pole(heading, side)))
     plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, spine_flex=0.08, head_pitch=0.0,
                 hands=hands, object_pose=obj, step_width=0.2, intents=_intents(("grip_left", "grip_right"), grab > 0.99))
     return realise(subject, plan)
@@ -281,23 +285,25 @@ def sweep(setting: Setting) -> Motion:
     path, heading, _ = walk_path(setting, float(rng.uniform(-np.pi, np.pi)), float(rng.uniform(0.0, 0.25)),
                                  0.5, n / fps, float(rng.uniform(-0.3, 0.3)))
     gait = plan_feet(subject, path, heading, fps, step_width=0.24)
-    pelvis = standing_pelvis(subject, path, heading, gait)
     t = setting.t
-    period, amplitude = float(rng.uniform(1.0, 1.6)), float(rng.uniform(0.12, 0.25))
+    period, amplitude = float(rng.uniform(1.0, 1.6)), float(rng.uniform(0.12, 0.22))
     stroke = amplitude * np.sin(2.0 * np.pi * t / period) * ease(t / 0.8)
     fwd, left = forward_of(heading), left_of(heading)
-    top = asset.spots["grip_left"].position
-    reach = float(rng.uniform(0.25, 0.35))  # upper hand ahead of the pelvis
-    base = np.concatenate([path, np.zeros((n, 1))], axis=1) + (reach - top[0] + stroke)[:, None] * fwd
+    lower = asset.spots["grip_right"].position
+    reach = float(rng.uniform(0.38, 0.46))  # the lower hand ahead of the ankles
+    posture = crouch(subject, float(lower[2]), reach)
+    base = np.concatenate([path, np.zeros((n, 1))], axis=1) + (reach - lower[0] + stroke)[:, None] * fwd
     obj = pose_matrix(base, heading)
     hands = []
     for side, sign in SIDES:
         name = f"grip_{side}"
         bar, normal, axis = spot_world(asset, name, obj)
-        hands.append(grip_on(side, bar, axis, -normal, np.ones(n), elbow_pole(heading, side, back=0.8)))
-    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, spine_flex=0.18 + 0.4 * stroke,
-                spine_twist=-0.1 - 0.3 * stroke, head_pitch=0.35, hands=hands, object_pose=obj, step_width=0.24,
-                intents=_intents(("grip_left", "grip_right"), np.ones(n, dtype=bool)))
+        palm = -sign * left - 0.5 * normal  # from the stick's side and from the user's side
+        hands.append(grip_on(side, bar, axis, palm, np.ones(n), elbow_pole(heading, side, back=0.8)))
+    pelvis, pitch, flex = _posture(subject, path, heading, gait, np.ones(n), posture)
+    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, pelvis_pitch=pitch,
+                spine_flex=flex + 0.4 * stroke, spine_twist=-0.1 - 0.3 * stroke, head_pitch=0.3, hands=hands,
+                object_pose=obj, step_width=0.24, intents=_intents(("grip_left", "grip_right"), np.ones(n, dtype=bool)))
     return realise(subject, plan)
 
 
@@ -310,18 +316,155 @@ def lean_table(setting: Setting) -> Motion:
     gait = plan_feet(subject, path, heading, fps, step_width=0.22)
     t = setting.t
     lean = ease((t - 0.4) / 1.0) * (1.0 - ease((t - (duration - 1.2)) / 1.0))
-    angle = float(rng.uniform(0.35, 0.7))
     spots = ("lean_left", "lean_right")
-    spot_z = float(asset.spots["lean_left"].position[2])
-    _, ahead = _push_reach(subject, spot_z)
+    spot = asset.spots["lean_left"].position
+    ahead, posture = reach_ahead(subject, float(spot[2]), max_flex=float(rng.uniform(0.5, 1.0)))
     fwd = forward_of(heading)
-    edge_x = float(asset.spots["lean_left"].position[0])
-    gap = ahead + 0.1 * angle
-    base = np.concatenate([path, np.zeros((n, 1))], axis=1) + (gap - edge_x) * fwd
+    base = np.concatenate([path, np.zeros((n, 1))], axis=1) + (ahead - float(spot[0])) * fwd
     obj = pose_matrix(base, heading)
-    pelvis = standing_pelvis(subject, path, heading, gait) - (0.08 * lean)[:, None] * fwd
     hands = two_hands(asset, obj, heading, lean, spots=spots, fingers=fwd)
-    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, pelvis_pitch=0.3 * angle * lean,
-                spine_flex=0.7 * angle * lean, head_pitch=0.1 - 0.2 * lean, hands=hands, object_pose=obj,
-                step_width=0.22, intents=_intents(spots, lean > 0.99))
+    pelvis, pitch, flex = _posture(subject, path, heading, gait, lean, posture)
+    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, pelvis_pitch=pitch, spine_flex=flex,
+                head_pitch=0.1 - 0.3 * (pitch + flex), hands=hands, object_pose=obj, step_width=0.22,
+                intents=_intents(spots, lean > 0.99))
+    return realise(subject, plan)
+
+
+def kick(setting: Setting) -> Motion:
+    """Kicking a ball on the ground: the support foot planted beside it, the kicking leg swung
+    back and through; the ball rolls away from the moment the instep meets it."""
+    rng, subject, asset, n, fps = setting.rng, setting.subject, setting.asset, setting.n_frames, setting.fps
+    t = setting.t
+    duration = n / fps
+    heading0 = float(rng.uniform(-np.pi, np.pi))
+    heading = np.full(n, heading0)
+    fwd, left = forward_of(heading), left_of(heading)
+    kicker = "right" if rng.random() < 0.75 else "left"
+    sign = 1.0 if kicker == "left" else -1.0
+    k = 0 if kicker == "left" else 1
+    radius = asset.size[2] / 2.0
+    t_kick = float(rng.uniform(0.45, 0.6)) * duration
+    times = np.array([0.0, t_kick - 0.75, t_kick - 0.25, t_kick, t_kick + 0.25, t_kick + 0.75, duration])
+    support_xy = np.zeros(2) - sign * 0.09 * left[0, :2]
+    stance_xy = np.zeros(2) + sign * 0.09 * left[0, :2]
+    ball_xy = support_xy + (0.2 + radius) * fwd[0, :2] + sign * 0.14 * left[0, :2]  # beside and ahead of the toes
+    instep = np.array([*ball_xy, min(radius, 0.18)]) - (radius + 0.11) * fwd[0]  # ankle behind the ball, toes down
+    behind = np.array([*stance_xy, 0.0]) - 0.35 * fwd[0] + [0.0, 0.0, 0.28]
+    through = np.array([*ball_xy, 0.0]) + 0.1 * fwd[0] + [0.0, 0.0, 2.0 * radius + 0.25]  # over where the ball was
+    rest = np.array([*stance_xy, 0.0])
+    drop = subject.sole_drop
+    keys = np.stack([rest, rest, behind, instep, through, rest, rest]) + [0.0, 0.0, drop]
+    swing = keyframes(times, keys, t)
+    pitch = keyframes(times, np.array([0.0, 0.0, 0.6, 0.9, 0.5, 0.0, 0.0]), t)
+    ankle = np.zeros((n, 2, 3))
+    ankle[:, 1 - k] = [*support_xy, drop]
+    ankle[:, k] = swing
+    rotation = np.stack([foot_rotation(heading, pitch if i == k else 0.0) for i in range(2)], axis=1)
+    knee_pole = np.repeat((fwd + 0.1 * UP)[:, None], 2, axis=1)
+    # the ball waits, then rolls off along the heading, slowing at 1.5 m/s^2
+    v0 = float(rng.uniform(3.5, 7.0))
+    tau = np.clip(t - t_kick, 0.0, v0 / 1.5)
+    rolled = v0 * tau - 0.75 * tau**2
+    centre = np.concatenate([np.tile(ball_xy, (n, 1)), np.zeros((n, 1))], axis=1) + rolled[:, None] * fwd
+    spin = np.stack([rotation_about(left[0], float(a)) for a in rolled / radius])
+    obj = pose_matrix(centre, heading)
+    obj[:, :3, :3] = spin @ obj[:, :3, :3]
+    pelvis = np.concatenate([np.tile(0.5 * (support_xy + stance_xy), (n, 1)), np.zeros((n, 1))], axis=1)
+    shift = keyframes(times, np.array([0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0]), t)
+    pelvis[:, :2] += (shift * 0.8)[:, None] * (np.array(support_xy) - pelvis[:, :2])
+    pelvis[:, 2] = subject.stand_height - 0.04 - 0.03 * shift
+    contact = np.abs(t - t_kick) <= 0.5 / fps + 1e-9
+    plan = Plan(fps=fps, heading=heading, path=pelvis[:, :2], pelvis=pelvis, pelvis_pitch=-0.1 * shift,
+                spine_flex=0.1 + 0.1 * shift, head_pitch=0.35, elbow=0.3,
+                feet=FeetPlan(ankle, rotation, knee_pole), object_pose=obj,
+                intents=[Intent(f"{kicker}_foot", "kick", contact)])
+    return realise(subject, plan)
+
+
+def _held_upright(asset: ObjectAsset, bar: np.ndarray, heading: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Object poses that put a handle spot's centre on ``bar`` with its axis along ``axis`` (T, 3)."""
+    spot = asset.spots["handle"]
+    n = len(bar)
+    rot = np.zeros((n, 3, 3))
+    for i in range(n):  # align the template axis to the wanted one, keeping the heading's turn
+        rot[i] = _align(spot.axis, axis[i], heading[i])
+    out = np.tile(np.eye(4), (n, 1, 1))
+    out[:, :3, :3] = rot
+    out[:, :3, 3] = bar - np.einsum("tij,j->ti", rot, spot.position)
+    return out
+
+
+def _align(a: np.ndarray, b: np.ndarray, heading: float) -> np.ndarray:
+    """A rotation taking the template direction ``a`` onto ``b``, after turning by ``heading``."""
+    turn = pose_matrix(np.zeros((1, 3)), np.array([heading]))[0, :3, :3]
+    a = turn @ a
+    b = b / np.linalg.norm(b)
+    v, c = np.cross(a, b), float(np.dot(a, b))
+    if np.linalg.norm(v) < 1e-9:
+        return turn if c > 0 else rotation_about(np.cross(a, [1.0, 0.0, 0.0]) + [0.0, 1e-9, 0.0], np.pi) @ turn
+    return rotation_about(v, float(np.arctan2(np.linalg.norm(v), c))) @ turn
+
+
+def swing(setting: Setting) -> Motion:
+    """Swinging a racket or bat: backswing with the trunk turned, a fast swing through, follow-through."""
+    rng, subject, asset, n, fps = setting.rng, setting.subject, setting.asset, setting.n_frames, setting.fps
+    t = setting.t
+    duration = n / fps
+    heading = np.full(n, float(rng.uniform(-np.pi, np.pi)))
+    path = np.zeros((n, 2))
+    gait = plan_feet(subject, path, heading, fps, step_width=0.3)
+    pelvis = standing_pelvis(subject, path, heading, gait, lower=0.03)
+    fwd, left = forward_of(heading), left_of(heading)
+    side = "right"
+    t0 = float(rng.uniform(0.25, 0.4)) * duration
+    times = np.array([0.0, t0, t0 + 0.7, t0 + 0.95, t0 + 1.35, duration])
+    # hand position (forward, left, up from the pelvis) and shaft direction in the body's frame
+    hand_keys = np.array([[0.35, -0.15, 0.15], [0.35, -0.15, 0.15], [-0.05, -0.45, 0.45], [0.35, -0.35, 0.2],
+                          [0.2, 0.3, 0.5], [0.35, -0.15, 0.15]])
+    shaft_keys = np.array([[0.5, 0.3, 0.8], [0.5, 0.3, 0.8], [-0.6, -0.2, 0.7], [0.2, -0.95, 0.15],
+                           [-0.3, 0.8, 0.6], [0.5, 0.3, 0.8]])
+    twist = keyframes(times, np.array([0.0, 0.0, -0.5, 0.0, 0.5, 0.0]), t)
+    local_hand = keyframes(times, hand_keys, t)
+    local_shaft = keyframes(times, shaft_keys, t)
+    bar = pelvis + local_hand[:, :1] * fwd + local_hand[:, 1:2] * left + local_hand[:, 2:] * UP
+    shaft = local_shaft[:, :1] * fwd + local_shaft[:, 1:2] * left + local_shaft[:, 2:] * UP
+    shaft /= np.linalg.norm(shaft, axis=1, keepdims=True)
+    obj = _held_upright(asset, bar, heading, shaft)
+    palm = fwd - np.sum(fwd * shaft, axis=1, keepdims=True) * shaft
+    hand = grip_on(side, bar, shaft, palm, np.ones(n), -left - 0.5 * UP)
+    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, spine_flex=0.12, spine_twist=twist,
+                head_pitch=0.05, head_yaw=-0.6 * twist, hands=[hand], object_pose=obj, attach=side, step_width=0.3,
+                intents=[Intent(f"{side}_hand", "handle", np.ones(n, dtype=bool))])
+    return realise(subject, plan)
+
+
+def drink(setting: Setting) -> Motion:
+    """Drinking from a bottle or cup: raised from waist height to the mouth, tipped, lowered."""
+    rng, subject, asset, n, fps = setting.rng, setting.subject, setting.asset, setting.n_frames, setting.fps
+    t = setting.t
+    duration = n / fps
+    heading = np.full(n, float(rng.uniform(-np.pi, np.pi))) + wander(rng, n, fps, 3.0, 0.05)
+    path = np.zeros((n, 2))
+    gait = plan_feet(subject, path, heading, fps)
+    pelvis = standing_pelvis(subject, path, heading, gait)
+    fwd, left = forward_of(heading), left_of(heading)
+    side = "right" if rng.random() < 0.7 else "left"
+    sign = 1.0 if side == "left" else -1.0
+    tl = timeline([("hold", 0.8), ("raise", 0.8), ("drink", 1.3), ("lower", 0.8), ("rest", 0.6)], n, fps)
+    up = tl.ramp("raise") - tl.ramp("lower")
+    tip = float(rng.uniform(0.8, 1.3)) * tl.ramp("drink") * (1.0 - tl.ramp("lower"))
+    head = pelvis + (subject.rest[15, 1] - subject.rest[0, 1]) * UP + (subject.rest[15, 2] - subject.rest[0, 2]) * fwd
+    mouth = head + 0.10 * fwd - 0.07 * UP
+    spot = asset.spots["handle"]
+    top = asset.spots["top"].position
+    reach_up = float(np.linalg.norm(top - spot.position))
+    axis = np.cos(tip)[:, None] * UP - np.sin(tip)[:, None] * fwd  # the top tips back towards the face
+    at_mouth = mouth - reach_up * axis + 0.03 * fwd
+    low = pelvis + 0.30 * fwd + sign * 0.15 * left + 0.1 * UP
+    bar = low + up[:, None] * (at_mouth - low)
+    obj = _held_upright(asset, bar, heading, axis)
+    hand = grip_on(side, bar, axis, -sign * left, np.ones(n), sign * left - UP)
+    plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, spine_flex=0.03 - 0.05 * tip,
+                head_pitch=0.1 - 0.35 * tip, hands=[hand], object_pose=obj, attach=side,
+                intents=[Intent(f"{side}_hand", "handle", np.ones(n, dtype=bool))])
     return realise(subject, plan)

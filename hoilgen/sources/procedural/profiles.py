@@ -211,8 +211,8 @@ HODOME = Profile(
     subjects=("male",) * 5 + ("female",) * 5,
     objects=HODOME_OBJECTS,
     activities=(
-        Activity("lift", ("box", "bucket", "suitcase", "trashcan", "dumbbell", "basketball", "laptop", "book",
-                          "monitor", "kettle", "yogamat"), 2.0, (4.0, 7.0)),
+        Activity("lift", ("box", "bucket", "suitcase", "trashcan", "basketball", "laptop", "book", "monitor",
+                          "yogamat"), 2.0, (4.0, 7.0)),
         Activity("carry", ("box", "trashcan", "basketball", "laptop", "monitor", "yogamat", "chair", "stool"), 2.0, (4.0, 7.0)),
         Activity("carry_side", ("bucket", "suitcase", "kettle", "dumbbell", "backpack", "bottle"), 1.5, (4.0, 7.0)),
         Activity("sit", ("chair", "stool"), 1.5, (5.0, 8.0)),

@@ -24,12 +24,17 @@ X, Y, Z = np.eye(3)
 
 def box_spots(depth: float, width: float, height: float) -> dict[str, Spot]:
     """Grip, push and top spots of a box-shaped object resting on z = 0 (the user at -x)."""
-    grip_x = -depth / 2 + min(depth / 2, 0.22)
+    grip_x = -depth / 2 + min(depth / 2, 0.15)  # hands on the sides, towards the near edge
+    if height >= 0.6:  # tall: palms on the upper near face
+        push = ((-depth / 2, 0.85 * height), (-1.0, 0.0, 0.0))
+    else:  # low: palms flat on the top, just behind the near edge, pressing forward and down
+        push = ((-depth / 2 + 0.06, height), (0.0, 0.0, 1.0))
+    (px, pz), normal = push
     return {
         "grip_left": Spot((grip_x, width / 2, 0.55 * height), Y),
         "grip_right": Spot((grip_x, -width / 2, 0.55 * height), -Y),
-        "push_left": Spot((-depth / 2, width / 4, 0.7 * height), -X),
-        "push_right": Spot((-depth / 2, -width / 4, 0.7 * height), -X),
+        "push_left": Spot((px, width / 4, pz), normal),
+        "push_right": Spot((px, -width / 4, pz), normal),
         "top": Spot((0.0, 0.0, height), Z),
     }
 
@@ -343,23 +348,23 @@ def racket(name: str = "tennisracket", length: float = 0.685, head: Sequence[flo
     return ObjectAsset(assemble(name, "racket", pieces), spots, (0.032, hw, length))
 
 
-def stick_tool(name: str, category: str, stick_length: float, head: Sequence[float]) -> ObjectAsset:
+def stick_tool(name: str, category: str, stick_length: float, head: Sequence[float], lean_deg: float = 35.0) -> ObjectAsset:
     """A long-handled floor tool (broom, mop, stick vacuum): a head block on the floor and a stick.
 
-    The stick rises from the head's centre leaning 25 degrees towards -x (the user), as it rests
-    in use; ``grip_left`` (upper hand) and ``grip_right`` (lower hand) sit on the stick.
+    The stick rises from the head's centre leaning ``lean_deg`` towards -x (the user), as it is
+    held in use; ``grip_left`` (upper hand, near the end) and ``grip_right`` (lower hand) sit on it.
     """
     hd, hw, hh = head
     head_mesh = box((hd, hw, hh), (0, 0, hh / 2), spacing=0.04)
-    lean = np.deg2rad(25.0)
+    lean = np.deg2rad(lean_deg)
     direction = np.array([-np.sin(lean), 0.0, np.cos(lean)])
     across = np.array([-np.cos(lean), 0.0, -np.sin(lean)])  # towards the user, square to the stick
     start = np.array([0.0, 0.0, hh / 2])
     stick = tube([start, start + stick_length * direction], 0.014, sections=10, spacing=0.05)
     spots = {
-        "grip_left": Spot(start + 0.92 * stick_length * direction, across, axis=direction, radius=0.014),
-        "grip_right": Spot(start + 0.62 * stick_length * direction, across, axis=direction, radius=0.014),
-        "handle": Spot(start + 0.92 * stick_length * direction, across, axis=direction, radius=0.014),
+        "grip_left": Spot(start + 0.95 * stick_length * direction, across, axis=direction, radius=0.014),
+        "grip_right": Spot(start + 0.75 * stick_length * direction, across, axis=direction, radius=0.014),
+        "handle": Spot(start + 0.95 * stick_length * direction, across, axis=direction, radius=0.014),
     }
     size = (hd / 2 + stick_length * np.sin(lean), hw, hh / 2 + stick_length * np.cos(lean))
     return ObjectAsset(assemble(name, category, [(head_mesh, 0), (stick, 0)]), spots, size)

@@ -13,8 +13,8 @@ import numpy as np
 from hoilgen.objects import ObjectAsset, Spot, spot_pose
 from hoilgen.sources.frame import ObjectState
 from hoilgen.sources.procedural.compose import HandPlan, hand_rotation
-from hoilgen.sources.procedural.ik import clip_to_limits, fk
-from hoilgen.sources.procedural.motion import ease, forward_of, left_of, root_rotvec, set_spine, smooth, yaw_matrix
+from hoilgen.sources.procedural.postures import Crouch, reach
+from hoilgen.sources.procedural.motion import ease, forward_of, left_of, smooth, yaw_matrix
 from hoilgen.sources.procedural.subject import Subject
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -111,11 +111,20 @@ def lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return a + (b - a) * w
 
 
+THUMB_ROLL = np.deg2rad(20.0)  # a flat hand rolls its thumb side up: the thumb hangs below the palm
+
+
 def palm_on(side: str, position: np.ndarray, normal: np.ndarray, fingers: np.ndarray, weight: np.ndarray,
             pole: np.ndarray) -> HandPlan:
     """A flat hand pressed on a surface: palm centre at ``position``, palm facing into the surface
-    (against its outward ``normal``), fingers along ``fingers`` (made square to the normal)."""
-    rotation = hand_rotation(side, fingers, -normal)
+    (against its outward ``normal``), fingers along ``fingers`` (made square to the normal), the
+    hand rolled by :data:`THUMB_ROLL` so the thumb's side lifts off the surface."""
+    palm = -np.asarray(normal, dtype=np.float64)
+    fingers = np.asarray(fingers, dtype=np.float64)
+    thumb = np.cross(fingers, palm) * (-1.0 if side == "left" else 1.0)
+    thumb /= np.maximum(np.linalg.norm(thumb, axis=-1, keepdims=True), 1e-12)
+    rolled = np.cos(THUMB_ROLL) * palm + np.sin(THUMB_ROLL) * thumb
+    rotation = hand_rotation(side, fingers, rolled)
     return HandPlan(side, position, rotation, weight, grip=False, pole=pole)
 
 
@@ -138,54 +147,11 @@ def elbow_pole(heading: np.ndarray, side: str, out: float = 1.0, down: float = 0
     return sign * out * left_of(heading) - down * UP - back * forward_of(heading)
 
 
-@dataclass(frozen=True)
-class Crouch:
-    """A reaching posture: pelvis drop and shift back (m), pelvis pitch and spine flexion (rad)."""
-
-    drop: float = 0.0
-    back: float = 0.0
-    pitch: float = 0.0
-    spine: float = 0.0
-
-
-def crouch(subject: Subject, reach_height: float, reach_forward: float) -> Crouch:
-    """Posture for reaching a point ``reach_height`` above the ground and ``reach_forward`` ahead
-    of the ankles with both hands.
-
-    A grid search over pelvis drop, shift back, pelvis pitch and spine flexion keeps what a body
-    can do with flat feet: legs long enough, shins leaning at most 20 degrees forward (ankle
-    dorsiflexion), hips flexed at most 115 degrees, the body's mass over the feet. Of those it
-    takes the one whose shoulders (by forward kinematics of the posed trunk) come nearest 80 %
-    of the palm's reach from the point, preferring a straighter back and less knee bend.
-    """
-    rest, sk = subject.rest, subject.skeleton
-    thigh, shin = float(np.linalg.norm(sk.bone(4))), float(np.linalg.norm(sk.bone(7)))
-    hip_drop = float(rest[0, 1] - rest[1, 1])
-    ankle_z = subject.sole_drop
-    pelvis_z0 = subject.stand_height - 0.025
-    grid = np.meshgrid(np.linspace(0.0, 0.55 * pelvis_z0, 12), np.linspace(0.0, 0.4, 9),
-                       np.linspace(0.0, np.deg2rad(80.0), 9), np.linspace(0.0, np.deg2rad(90.0), 10), indexing="ij")
-    drop, back, pitch, spine = (g.ravel() for g in grid)
-    hip_x, hip_z = -back, pelvis_z0 - drop - hip_drop
-    span = np.hypot(hip_x, hip_z - ankle_z)
-    cos_b = np.clip((shin**2 + span**2 - thigh**2) / (2.0 * shin * span), -1.0, 1.0)
-    shin_lean = np.arctan2(hip_x, hip_z - ankle_z) + np.arccos(cos_b)  # knee forward of the ankle-hip line
-    knee_x = shin * np.sin(shin_lean)
-    knee_z = ankle_z + shin * np.cos(shin_lean)
-    hip_flex = np.arctan2(knee_x - hip_x, hip_z - knee_z) + pitch
-    pose = np.zeros((drop.size, 24, 3))
-    pose[:, 0] = root_rotvec(np.zeros(drop.size), pitch)
-    set_spine(pose, spine)
-    _, joints = fk(sk, clip_to_limits(sk, pose, (3, 6, 9)), np.stack([hip_x, np.zeros_like(hip_x), pelvis_z0 - drop], 1))
-    shoulder = 0.5 * (joints[:, 16] + joints[:, 17])
-    mass_x = 0.45 * hip_x + 0.35 * 0.5 * (hip_x + shoulder[:, 0]) + 0.2 * knee_x
-    ok = (span <= 0.985 * (thigh + shin)) & (shin_lean <= np.deg2rad(20.0)) & (hip_flex <= np.deg2rad(115.0))
-    ok &= np.abs(mass_x - 0.05) <= 0.13
-    reach = 0.8 * (subject.arm_length + float(np.linalg.norm(subject.palm["left"])))
-    gap = np.hypot(reach_forward - shoulder[:, 0], reach_height - shoulder[:, 2]) - reach
-    cost = np.where(ok, gap**2 + 0.004 * (pitch + spine) ** 2 + 0.01 * drop**2 + 0.005 * back**2, np.inf)
-    best = int(np.argmin(cost))
-    return Crouch(float(drop[best]), float(back[best]), float(pitch[best]), float(spine[best]))
+def crouch(subject: Subject, reach_height: float, reach_forward: float,
+           clear: tuple[float, float, float] | None = None) -> Crouch:
+    """Posture for reaching a point with both hands (see :mod:`~procedural.postures`); ``clear``
+    (near x, far x, top z, ahead of the ankles) is an object the head must stay out of."""
+    return reach(subject.postures, reach_height, reach_forward, clear)
 
 
 def smooth_heading(heading: np.ndarray, fps: float, seconds: float = 0.15) -> np.ndarray:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoilgen.sources.procedural.ik import Skeleton
+from hoilgen.sources.procedural.postures import PostureTable, posture_table
 
 PELVIS, L_HIP, R_HIP, SPINE1, L_KNEE, R_KNEE, SPINE2, L_ANKLE, R_ANKLE, SPINE3 = range(10)
 L_FOOT, R_FOOT, NECK, L_COLLAR, R_COLLAR, HEAD, L_SHOULDER, R_SHOULDER = range(10, 18)
@@ -47,11 +48,12 @@ class Subject:
     sex: str
     betas: np.ndarray
     skeleton: Skeleton
-    palm: dict[str, np.ndarray]  # palm centre on the palm's surface, from the wrist joint
+    palm: dict[str, np.ndarray]  # palm centre, at the palm's lowest surface (thumb aside), from the wrist joint
     grip: dict[str, np.ndarray]  # centre of a bar held in the curled fingers, from the wrist joint
     sole_drop: float  # ankle joint height above the flat sole
     ball: dict[str, np.ndarray]  # the ball of the foot on the sole, from the ankle joint
     heel: dict[str, np.ndarray]  # the back of the heel on the sole, from the ankle joint
+    toe_reach: float  # how far the toes reach ahead of the ankle joint
     seat_drop: float  # pelvis joint height above the seat when sitting upright
     seat_back: float  # pelvis joint forward of the buttocks' back surface when sitting
     back_depth: float  # spine3 joint forward of the back's surface (backrests, leaning)
@@ -60,6 +62,7 @@ class Subject:
     hip_half_width: float  # the hips' and thighs' half width at the hip joints
     thigh_radius: float  # the thigh's top surface above the hip-knee line, at mid-thigh
     stand_height: float  # pelvis joint height above flat soles with the rest pose's straight legs
+    postures: PostureTable  # the reaching postures this body can take (see postures.py)
 
     @property
     def rest(self) -> np.ndarray:
@@ -92,13 +95,18 @@ def calibrate(model, betas: np.ndarray, name: str, sex: str) -> Subject:
     ):
         hand_verts = verts[np.isin(parts, (wrist, hand))]
         palm_centre = 0.5 * (joints[wrist] + joints[hand])
-        palm[side] = _surface_below(hand_verts, palm_centre, radius=0.02) - joints[wrist]
+        beyond = (hand_verts[:, 0] - joints[wrist, 0]) * np.sign(joints[hand, 0] - joints[wrist, 0]) > 0
+        band = beyond & (np.abs(hand_verts[:, 2] - joints[wrist, 2] + 0.005) < 0.045)  # palm, not thumb
+        palm_y = float(hand_verts[band, 1].min()) if band.any() else _surface_below(hand_verts, palm_centre, 0.02)[1]
+        palm[side] = np.array([palm_centre[0], palm_y, palm_centre[2]]) - joints[wrist]
         grip[side] = _surface_below(hand_verts, joints[hand], radius=0.02) - joints[wrist] + [0.0, -0.012, 0.0]
         foot_verts = verts[np.isin(parts, (ankle, toe))]
         sole_y = float(foot_verts[:, 1].min())
         ball[side] = np.array([joints[toe, 0], sole_y, joints[toe, 2]]) - joints[ankle]
         heel[side] = np.array([joints[ankle, 0], sole_y, float(foot_verts[:, 2].min())]) - joints[ankle]
     sole_drop = float(-np.mean([ball["left"][1], ball["right"][1]]))
+    left_foot = verts[np.isin(parts, (L_ANKLE, L_FOOT))]
+    toe_reach = float(left_foot[:, 2].max() - joints[L_ANKLE, 2])
 
     seated = model.forward(sitting_pose()[None], betas[None])
     sv, sj = seated.vertices[0], seated.joints24[0]
@@ -122,11 +130,13 @@ def calibrate(model, betas: np.ndarray, name: str, sex: str) -> Subject:
     thigh_radius = float(ring[:, 2].max() - mid_thigh[2])  # front of the standing thigh = top when seated
     ankles_y = 0.5 * (joints[L_ANKLE, 1] + joints[R_ANKLE, 1])
     stand_height = float(joints[PELVIS, 1] - ankles_y + sole_drop)
+    arm = float(np.linalg.norm(skeleton.bone(L_ELBOW)) + np.linalg.norm(skeleton.bone(L_WRIST)))
+    palm_reach = arm + float(np.linalg.norm(palm["left"]))
     return Subject(
         name=name, sex=sex, betas=betas, skeleton=skeleton, palm=palm, grip=grip, sole_drop=sole_drop,
-        ball=ball, heel=heel, seat_drop=seat_drop, seat_back=seat_back, back_depth=back_depth,
+        ball=ball, heel=heel, toe_reach=toe_reach, seat_drop=seat_drop, seat_back=seat_back, back_depth=back_depth,
         chest_depth=chest_depth, belly_depth=belly_depth, hip_half_width=hip_half_width, thigh_radius=thigh_radius,
-        stand_height=stand_height,
+        stand_height=stand_height, postures=posture_table(skeleton, stand_height, sole_drop, palm_reach),
     )
 
 

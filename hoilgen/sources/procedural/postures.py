@@ -1,0 +1,93 @@
+"""Reaching postures a body can take, tabulated once per subject.
+
+For a grid of pelvis drops and shifts back, pelvis pitches and spine flexions, the table keeps
+where the shoulders end up (forward kinematics of the posed trunk) and whether the posture is
+possible: legs long enough, shins leaning at most 35 degrees forward (past the ankle's 20 degrees
+the heels rise, see :func:`~gait.place_feet`), hips flexed at most 115 degrees, the body's mass
+over the feet. :func:`reach` then picks, for a
+point to reach with both hands, the posture whose shoulders come to 80 % of the palm's reach
+from it, preferring a straighter back and less knee bend. Coordinates are in the body's own
+sagittal plane: x forward from the ankles, z up from the ground.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hoilgen.sources.procedural.ik import Skeleton, clip_to_limits, fk
+from hoilgen.sources.procedural.motion import root_rotvec, set_spine
+
+STAND_FLEX = 0.025  # a standing pelvis sits this much below straight legs (soft knees)
+MAX_SHIN_LEAN = 35.0  # degrees: beyond the ankle's 20 degrees of dorsiflexion the heels come up
+
+
+@dataclass(frozen=True)
+class Crouch:
+    """A reaching posture: pelvis drop and shift back (m), pelvis pitch and spine flexion (rad),
+    and by how much the reached point lies beyond the comfortable reach (``gap``, m)."""
+
+    drop: float = 0.0
+    back: float = 0.0
+    pitch: float = 0.0
+    spine: float = 0.0
+    gap: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class PostureTable:
+    """Candidate postures (N,) and where their shoulders and head are (N, 2: forward, up)."""
+
+    drop: np.ndarray
+    back: np.ndarray
+    pitch: np.ndarray
+    spine: np.ndarray
+    shoulder: np.ndarray
+    head: np.ndarray
+    reach: float
+
+
+def posture_table(skeleton: Skeleton, stand_height: float, sole_drop: float, palm_reach: float) -> PostureTable:
+    """The feasible postures of a subject (see the module docstring)."""
+    rest = skeleton.rest
+    thigh, shin = float(np.linalg.norm(skeleton.bone(4))), float(np.linalg.norm(skeleton.bone(7)))
+    hip_drop = float(rest[0, 1] - rest[1, 1])
+    pelvis_z0 = stand_height - STAND_FLEX
+    grid = np.meshgrid(np.linspace(0.0, 0.55 * pelvis_z0, 12), np.linspace(0.0, 0.4, 9),
+                       np.linspace(0.0, np.deg2rad(80.0), 9), np.linspace(0.0, np.deg2rad(90.0), 10), indexing="ij")
+    drop, back, pitch, spine = (g.ravel() for g in grid)
+    hip_x, hip_z = -back, pelvis_z0 - drop - hip_drop
+    span = np.hypot(hip_x, hip_z - sole_drop)
+    cos_b = np.clip((shin**2 + span**2 - thigh**2) / (2.0 * shin * span), -1.0, 1.0)
+    shin_lean = np.arctan2(hip_x, hip_z - sole_drop) + np.arccos(cos_b)  # knee forward of the ankle-hip line
+    knee_x, knee_z = shin * np.sin(shin_lean), sole_drop + shin * np.cos(shin_lean)
+    hip_flex = np.arctan2(knee_x - hip_x, hip_z - knee_z) + pitch
+    pose = np.zeros((drop.size, 24, 3))
+    pose[:, 0] = root_rotvec(np.zeros(drop.size), pitch)
+    set_spine(pose, spine)
+    pelvis = np.stack([hip_x, np.zeros_like(hip_x), pelvis_z0 - drop], axis=1)
+    _, joints = fk(skeleton, clip_to_limits(skeleton, pose, (3, 6, 9)), pelvis)
+    shoulder = 0.5 * (joints[:, 16] + joints[:, 17])[:, [0, 2]]
+    head = joints[:, 15][:, [0, 2]]
+    mass_x = 0.45 * hip_x + 0.35 * 0.5 * (hip_x + shoulder[:, 0]) + 0.2 * knee_x
+    ok = (span <= 0.985 * (thigh + shin)) & (shin_lean <= np.deg2rad(MAX_SHIN_LEAN)) & (hip_flex <= np.deg2rad(115.0))
+    ok &= np.abs(mass_x - 0.05) <= 0.13
+    return PostureTable(drop[ok], back[ok], pitch[ok], spine[ok], shoulder[ok], head[ok], 0.8 * palm_reach)
+
+
+def reach(table: PostureTable, height: float, forward: float, clear: tuple[float, float, float] | None = None) -> Crouch:
+    """The posture for reaching a point ``height`` above the ground, ``forward`` ahead of the ankles.
+
+    ``clear`` (near x, far x, top z) is an object standing ahead: postures that put the head
+    (with a head's radius, 12 cm) inside or on top of it are left out.
+    """
+    gap = np.hypot(forward - table.shoulder[:, 0], height - table.shoulder[:, 1]) - table.reach
+    flex = table.pitch + table.spine
+    cost = gap**2 + 0.004 * flex**2 + 0.01 * table.drop**2 + 0.005 * table.back**2
+    if clear is not None:
+        near, far, top = clear
+        over = (table.head[:, 0] > near - 0.12) & (table.head[:, 0] < far + 0.12) & (table.head[:, 1] < top + 0.12)
+        cost = np.where(over, np.inf, cost) if not over.all() else cost
+    i = int(np.argmin(cost))
+    return Crouch(float(table.drop[i]), float(table.back[i]), float(table.pitch[i]), float(table.spine[i]), float(gap[i]))
