@@ -13,14 +13,8 @@ import pytest
 
 from hoilgen.cli import main
 from hoilgen.shards import open_shard, validate_shard
-from tests.helpers.sources import stick_body_file
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def body(tmp_path_factory) -> str:
-    return stick_body_file(tmp_path_factory.mktemp("body"))
 
 
 def _run(argv, capsys):
@@ -31,14 +25,14 @@ def _run(argv, capsys):
     return exit_info.value.code, out.out, out.err
 
 
-def _render_args(body, out, *extra):
+def _render_args(out, *extra):
     return ["render", "--dataset", "behave", "--frames", "8", "--shard-size", "4", "--out", out,
-            "--body-model", body, "--range-min", "5", "--range-max", "8", *extra]
+            "--range-min", "5", "--range-max", "8", *extra]
 
 
-def test_render_inspect_export_end_to_end(body, tmp_path, capsys):
+def test_render_inspect_export_end_to_end(tmp_path, capsys):
     out = tmp_path / "run"
-    code, stdout, _ = _run(_render_args(body, out), capsys)
+    code, stdout, _ = _run(_render_args(out), capsys)
     assert code == 0
     assert "frames written:   8 of 8" in stdout and "shards:           2 in" in stdout
     assert "points per frame: min" in stdout and "frames/s" in stdout
@@ -77,42 +71,42 @@ def test_render_inspect_export_end_to_end(body, tmp_path, capsys):
         (["--beams", "32", "--sensor", "vlp16"], "not both"),
     ],
 )
-def test_bad_flags_end_in_one_line_and_exit_2(body, tmp_path, capsys, extra, message):
-    code, stdout, stderr = _run(_render_args(body, tmp_path / "out", *extra), capsys)
+def test_bad_flags_end_in_one_line_and_exit_2(tmp_path, capsys, extra, message):
+    code, stdout, stderr = _run(_render_args(tmp_path / "out", *extra), capsys)
     assert code == 2
     assert stderr.startswith("hoilgen: error:") and stderr.strip().count("\n") == 0
     assert message in stderr
     assert not list((tmp_path / "out").glob("shard-*")) if (tmp_path / "out").exists() else True
 
 
-def test_unknown_dataset_and_unwritable_out(body, tmp_path, capsys):
-    code, _, stderr = _run(["render", "--dataset", "nosuch", "--out", tmp_path / "x", "--body-model", body], capsys)
+def test_unknown_dataset_and_unwritable_out(tmp_path, capsys):
+    code, _, stderr = _run(["render", "--dataset", "nosuch", "--out", tmp_path / "x"], capsys)
     assert code == 2 and "unknown dataset" in stderr
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    code, _, stderr = _run(_render_args(body, blocker / "sub"), capsys)
+    code, _, stderr = _run(_render_args(blocker / "sub"), capsys)
     assert code == 2 and "cannot write to --out" in stderr and stderr.count("\n") == 1
-    code, _, stderr = _run(_render_args(body, blocker), capsys)
+    code, _, stderr = _run(_render_args(blocker), capsys)
     assert code == 2 and "not a folder" in stderr
 
 
-def test_existing_shards_are_never_overwritten_silently(body, tmp_path, capsys):
+def test_existing_shards_are_never_overwritten_silently(tmp_path, capsys):
     out = tmp_path / "run"
-    assert _run(_render_args(body, out), capsys)[0] == 0
+    assert _run(_render_args(out), capsys)[0] == 0
     before = {p.name: p.stat().st_mtime_ns for p in out.glob("shard-*.zarr")}
-    code, _, stderr = _run(_render_args(body, out, "--seed", "5"), capsys)
+    code, _, stderr = _run(_render_args(out, "--seed", "5"), capsys)
     assert code == 2 and "--resume" in stderr and "--overwrite" in stderr
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("shard-*.zarr")} == before
-    code, _, stderr = _run(_render_args(body, out, "--seed", "5", "--resume"), capsys)
+    code, _, stderr = _run(_render_args(out, "--seed", "5", "--resume"), capsys)
     assert code == 2 and "other settings" in stderr
     assert all(validate_shard(out / name) == [] for name in before)
-    code, stdout, _ = _run(_render_args(body, out, "--resume"), capsys)
+    code, stdout, _ = _run(_render_args(out, "--resume"), capsys)
     assert code == 0 and "2 shard(s) kept" in stdout
-    code, _, _ = _run(_render_args(body, out, "--seed", "5", "--overwrite"), capsys)
+    code, _, _ = _run(_render_args(out, "--seed", "5", "--overwrite"), capsys)
     assert code == 0 and open_shard(out / "shard-00000.zarr").attrs["generator"]["seed"] == 5
 
 
-def test_inspect_and_export_reject_bad_input(body, tmp_path, capsys):
+def test_inspect_and_export_reject_bad_input(tmp_path, capsys):
     not_a_shard = tmp_path / "plain"
     not_a_shard.mkdir()
     (not_a_shard / "zarr.json").write_text("{}")
@@ -121,16 +115,16 @@ def test_inspect_and_export_reject_bad_input(body, tmp_path, capsys):
         code, _, stderr = _run(argv, capsys)
         assert code == 2 and stderr.startswith("hoilgen: error:") and stderr.count("\n") == 1
     out = tmp_path / "run"
-    assert _run(_render_args(body, out), capsys)[0] == 0
+    assert _run(_render_args(out), capsys)[0] == 0
     code, _, stderr = _run(["export", out / "shard-00000.zarr", "--frame", "99", "--out", tmp_path / "a.ply"], capsys)
     assert code == 2 and "no frame 99" in stderr
 
 
 @pytest.mark.slow
-def test_sigkill_then_resume_equals_an_uninterrupted_render(body, tmp_path, capsys):
+def test_sigkill_then_resume_equals_an_uninterrupted_render(tmp_path, capsys):
     """Kill a render mid-way (SIGKILL: no cleanup at all), resume it, compare with a clean run."""
-    args = ["render", "--dataset", "behave", "--frames", "30", "--shard-size", "3", "--body-model", body,
-            "--range-min", "5", "--range-max", "8"]
+    args = ["render", "--dataset", "behave", "--frames", "30", "--shard-size", "3", "--range-min", "5",
+            "--range-max", "8"]
     code = "import sys; from hoilgen.cli import main; main(sys.argv[1:])"
     killed = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-c", code, *args, "--out", str(killed)], cwd=REPO,

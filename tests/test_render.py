@@ -25,6 +25,11 @@ def _config(body: str, **kw) -> render.RenderConfig:
     return render.RenderConfig(**values)
 
 
+def _run_config(**kw) -> render.RenderConfig:
+    """A render through the registry (its procedural source, the open body)."""
+    return _config("open", **kw)
+
+
 def _noise_free(beams: int = 64) -> sensors.Sensor:
     return sensors.uniform_sensor(beams, vfov=(-25.0, 3.0), noise=sensors.NoiseModel())
 
@@ -197,7 +202,7 @@ def test_backends_agree_on_labels(body, tmp_path):
 
 
 def test_workers_one_and_two_give_identical_arrays(body, tmp_path):
-    config = _config(body, frames=18)
+    config = _run_config(frames=18)
     one = workers.run_render(config, workers.RunOptions(out=tmp_path / "w1", workers=1))
     two = workers.run_render(config, workers.RunOptions(out=tmp_path / "w2", workers=2))
     assert one.written == two.written == 18 and len(one.shards) == 3
@@ -212,7 +217,7 @@ def test_workers_one_and_two_give_identical_arrays(body, tmp_path):
 
 
 def test_parts_split_the_shards_and_share_a_folder(body, tmp_path):
-    config = _config(body, frames=18)
+    config = _run_config(frames=18)
     first = workers.run_render(config, workers.RunOptions(out=tmp_path, part=(1, 2)))
     second = workers.run_render(config, workers.RunOptions(out=tmp_path, part=(2, 2)))
     assert [p.name for p in first.shards] == ["shard-00000.zarr", "shard-00002.zarr"]
@@ -225,7 +230,7 @@ def test_parts_split_the_shards_and_share_a_folder(body, tmp_path):
 
 
 def test_resume_keeps_complete_shards_and_redoes_partial_ones(body, tmp_path):
-    config = _config(body, frames=18)
+    config = _run_config(frames=18)
     out = tmp_path / "run"
     workers.run_render(config, workers.RunOptions(out=out))
     reference = {p.name: _arrays(p) for p in sorted(out.glob("shard-*.zarr"))}
@@ -248,16 +253,16 @@ def test_resume_keeps_complete_shards_and_redoes_partial_ones(body, tmp_path):
 
 
 def test_resume_refuses_shards_of_other_settings(body, tmp_path):
-    workers.run_render(_config(body), workers.RunOptions(out=tmp_path))
+    workers.run_render(_run_config(), workers.RunOptions(out=tmp_path))
     with pytest.raises(UserError, match="other settings"):
-        workers.run_render(_config(body, seed=9), workers.RunOptions(out=tmp_path, resume=True))
-    summary = workers.run_render(_config(body, seed=9), workers.RunOptions(out=tmp_path, overwrite=True))
+        workers.run_render(_run_config(seed=9), workers.RunOptions(out=tmp_path, resume=True))
+    summary = workers.run_render(_run_config(seed=9), workers.RunOptions(out=tmp_path, overwrite=True))
     assert open_shard(summary.shards[0]).attrs["generator"]["seed"] == 9
 
 
 def test_resume_after_more_frames_keeps_unchanged_shards(body, tmp_path):
-    workers.run_render(_config(body, frames=9), workers.RunOptions(out=tmp_path))  # shards of 6 + 3
-    summary = workers.run_render(_config(body, frames=12), workers.RunOptions(out=tmp_path, resume=True))
+    workers.run_render(_run_config(frames=9), workers.RunOptions(out=tmp_path))  # shards of 6 + 3
+    summary = workers.run_render(_run_config(frames=12), workers.RunOptions(out=tmp_path, resume=True))
     assert summary.kept == 1 and summary.written == 12
 
 
@@ -283,7 +288,7 @@ def test_config_rejects_bad_values(body):
 
 
 def test_config_round_trips_into_the_generator_attribute(body, tmp_path):
-    config = _config(body)
+    config = _run_config()
     summary = workers.run_render(config, workers.RunOptions(out=tmp_path))
     stored = open_shard(summary.shards[0]).attrs["generator"]
     resolved = replace(config, backend=raycast.available_backends()[0])
