@@ -69,6 +69,7 @@ def test_render_inspect_export_end_to_end(tmp_path, capsys):
         (["--workers", "0"], "--workers"),
         (["--resume", "--overwrite"], "exclude"),
         (["--beams", "32", "--sensor", "vlp16"], "not both"),
+        (["--root", "/nonexistent/behave-release"], "root"),
     ],
 )
 def test_bad_flags_end_in_one_line_and_exit_2(tmp_path, capsys, extra, message):
