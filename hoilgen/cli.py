@@ -151,15 +151,13 @@ def render_command(
         body_model=body_model,
     )
     options = RunOptions(out=out, workers=workers, part=parse_part(part), resume=resume, overwrite=overwrite)
-    bars: list[tqdm] = []  # opened at the first progress report, after every check has passed
+    bars: list[tqdm] = []  # opened once every check has passed, so an error line stands alone
 
-    def progress(n: int) -> None:
-        if not bars:
-            bars.append(tqdm(total=frames, unit="frame", desc="render", smoothing=0.1, leave=False))
-        bars[0].update(n)
+    def start(total: int) -> None:
+        bars.append(tqdm(total=total, unit="frame", desc="render", smoothing=0.1, leave=False))
 
     try:
-        summary = run_render(config, options, on_progress=progress)
+        summary = run_render(config, options, on_progress=lambda n: bars[0].update(n), on_start=start)
     finally:
         for bar in bars:
             bar.close()

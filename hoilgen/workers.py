@@ -131,8 +131,11 @@ def run_render(
     config: render.RenderConfig,
     options: RunOptions,
     on_progress: Callable[[int], None] | None = None,
+    on_start: Callable[[int], None] | None = None,
 ) -> RenderSummary:
-    """Render ``config`` into ``options.out``; ``on_progress(n)`` is called as frames finish."""
+    """Render ``config`` into ``options.out``. Once every check has passed, ``on_start(n)`` gets the
+    number of frames this run covers (this part's, kept shards included); ``on_progress(n)`` is called
+    as frames finish (kept shards count at once)."""
     start = time.perf_counter()
     sensor = render.resolve_sensor(config)
     config = replace(config, backend=_resolve_backend(config.backend))
@@ -160,6 +163,8 @@ def run_render(
 
     todo = [p for p in mine if p.index not in kept]
     tasks = [ShardTask(config, sensor.to_dict(), p, out / shard_name(p.index), generators[p.index]) for p in todo]
+    if on_start:
+        on_start(sum(p.n_frames for p in mine))
     if on_progress:
         on_progress(sum(p.n_frames for p in mine if p.index in kept))
     stats = _run_tasks(tasks, options.workers, on_progress, source)
