@@ -113,7 +113,7 @@ def body_export_command(
 
 @app.command("render")
 def render_command(
-    dataset: str = typer.Option(..., "--dataset", help="behave, chairs, hodome, omomo or intercap"),
+    dataset: str = typer.Option(..., "--dataset", help="behave, chairs, hodome, omomo, intercap; road, mix (procedural)"),
     out: Path = typer.Option(..., "--out", help="folder for the shards (shard-00000.zarr, ...)"),
     frames: int = typer.Option(1000, "--frames", help="source frames to render (skipped ones are not replaced)"),
     beams: int = typer.Option(None, "--beams", help="uniform beams over -25..+3 deg (default 64; or --sensor)"),
@@ -132,7 +132,7 @@ def render_command(
     backend: str = typer.Option("auto", "--backend", help="ray casting: open3d, embree or auto"),
     min_points: int = typer.Option(10, "--min-points", help="skip frames whose human gets fewer points"),
     root: str = typer.Option(None, "--root", help="dataset release folder (default: procedural source)"),
-    body_model: str = typer.Option("open", "--body-model", help="'open' or a folder of SMPL-family files"),
+    body_model: str = typer.Option("open", "--body-model", help="with --root: 'open' or a folder of SMPL-family files"),
 ) -> None:
     """Render labelled LiDAR frames of people with objects into Zarr shards."""
     import os
