@@ -159,7 +159,7 @@ def run_render(
                 shutil.rmtree(entry)
             else:
                 entry.unlink()
-    kept = _keep_complete(out, mine, generators) if options.resume else set()
+    kept = _keep_complete(out, mine, generators, leftovers) if options.resume else set()
 
     todo = [p for p in mine if p.index not in kept]
     tasks = [ShardTask(config, sensor.to_dict(), p, out / shard_name(p.index), generators[p.index]) for p in todo]
@@ -230,13 +230,15 @@ def _own_entries(out: Path, k: int, n: int) -> list[Path]:
     return found
 
 
-def _keep_complete(out: Path, mine: list[render.ShardPlan], generators: dict[int, dict[str, Any]]) -> set[int]:
-    """Indices of complete shards to keep; partial leftovers are removed. A complete shard of other
-    settings is an error (mixing renders would corrupt the dataset), an invalid one is redone."""
+def _keep_complete(
+    out: Path, mine: list[render.ShardPlan], generators: dict[int, dict[str, Any]], leftovers: list[Path]
+) -> set[int]:
+    """Indices of complete shards to keep; this part's partial leftovers are removed (other parts'
+    may be in progress on other machines). A complete shard of other settings is an error (mixing
+    renders would corrupt the dataset), an invalid one is redone."""
     kept = set()
-    for entry in out.iterdir():
-        match = SHARD_PATTERN.match(entry.name)
-        if match and match.group(2):
+    for entry in leftovers:
+        if SHARD_PATTERN.match(entry.name).group(2):
             shutil.rmtree(entry, ignore_errors=True)
     for plan in mine:
         path = out / shard_name(plan.index)

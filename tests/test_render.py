@@ -332,3 +332,14 @@ def test_casting_only_facing_faces_changes_no_hit(tmp_path):
         np.testing.assert_array_equal(a.kind, b.kind)
         np.testing.assert_array_equal(a.face, b.face)
         np.testing.assert_array_equal(a.t, b.t)
+
+
+def test_resume_of_one_part_leaves_other_parts_partial_shards_alone(tmp_path):
+    config = _run_config(frames=12)
+    workers.run_render(config, workers.RunOptions(out=tmp_path, part=(1, 2)))
+    in_progress = tmp_path / ".shard-00001.zarr.partial"  # part 2/2 writing on another machine
+    in_progress.mkdir()
+    mine = tmp_path / ".shard-00000.zarr.partial"
+    mine.mkdir()
+    summary = workers.run_render(config, workers.RunOptions(out=tmp_path, part=(1, 2), resume=True))
+    assert summary.kept == 1 and in_progress.exists() and not mine.exists()
