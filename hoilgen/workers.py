@@ -143,6 +143,8 @@ def run_render(
     source = open_source(config.dataset, root=config.root, body_model=config.body_model, seed=config.seed,
                          **dict(config.source_options))
     plans = render.plan_shards(source.sequences(), config.frames, config.shard_size)
+    if not plans:
+        raise UserError(f"{config.dataset}: the source has no frames to render (check --root and the selection)")
     k, n = options.part
     mine = [p for p in plans if p.index % n == k - 1]
     generators = {p.index: generator_attr(config, p, len(plans)) for p in mine}
