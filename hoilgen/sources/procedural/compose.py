@@ -209,23 +209,23 @@ def _carried(subject: Subject, plan: Plan, g_rot: np.ndarray, joints: np.ndarray
 
 
 def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: HandPlan) -> np.ndarray:
-    """One arm onto its hand target, blended from the relaxed arm by the hand's weight."""
+    """One arm onto its hand target, blended joint by joint from the relaxed arm by its weight.
+
+    The arm is solved for the full target wherever the weight is above zero and its joints are
+    then turned part of the way from the relaxed arm (slerp by the weight), so reaching out and
+    letting go stay smooth whatever the solution's elbow swivel.
+    """
     weight = np.clip(np.asarray(hand.weight, dtype=np.float64), 0.0, 1.0)
-    active = weight > 0
-    if not active.any():
+    frames = np.flatnonzero(weight > 0)
+    if frames.size == 0:
         return pose
-    frames = np.flatnonzero(active)
     offset = effector_offset(subject, hand.side, hand.grip)
-    g_rot, g_pos = fk(subject.skeleton, pose[frames], pelvis[frames])
-    wrist = WRIST[hand.side]
-    relaxed_point = point_on(g_rot, g_pos, wrist, offset)
-    w = weight[frames]
-    target = relaxed_point + w[:, None] * (hand.target[frames] - relaxed_point)
-    relaxed_rot = matrix_to_axis_angle(g_rot[:, wrist])
-    rotation = axis_angle_to_matrix(slerp(relaxed_rot, matrix_to_axis_angle(hand.rotation[frames]), w))
+    limb = ARMS[hand.side]
     collar = 13 if hand.side == "left" else 14
-    solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], ARMS[hand.side], target, hand.pole[frames],
-                        end_rotation=rotation, end_offset=offset, helpers=(collar,), rotation_weight=0.04)
+    solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], limb, hand.target[frames], hand.pole[frames],
+                        end_rotation=hand.rotation[frames], end_offset=offset, helpers=(collar,), rotation_weight=0.04)
+    joints = [collar, limb.root, limb.mid, limb.end]
     out = pose.copy()
-    out[frames] = solved
+    w = weight[frames]
+    out[frames[:, None], joints] = slerp(pose[frames][:, joints], solved[:, joints], np.repeat(w[:, None], 4, axis=1))
     return out

@@ -114,7 +114,7 @@ def chair_spots(design: ChairDesign) -> dict[str, Spot]:
     hinge = _back_hinge(d)
     back_dir = np.array([-np.sin(d.back_recline), 0.0, np.cos(d.back_recline)])
     back_normal = np.array([np.cos(d.back_recline), 0.0, np.sin(d.back_recline)])
-    lumbar = hinge + min(0.22, 0.6 * d.back_height) * back_dir
+    lumbar = hinge + min(0.32, 0.75 * d.back_height) * back_dir  # mid-back, where a seated back meets it
     back_top = hinge + d.back_height * back_dir - 0.5 * d.back_thickness * back_normal
     spots = {
         "seat": Spot((-sd / 2 + min(0.17, 0.45 * sd), 0.0, sh), Z, part=SEAT),

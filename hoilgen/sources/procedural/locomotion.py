@@ -198,11 +198,11 @@ def drag(setting: Setting) -> Motion:
     parts = _rest_parts(asset, n)
     parts[:, 1, 2, 3] = extension
     grip_rest = asset.spots["pull"].position + [0.0, 0.0, extension]
-    tip = _tip(asset, _suitcase_tilt(asset, grip_rest, float(np.mean(pelvis[:, 2])) - 0.14))
+    tip = _tip(asset, _suitcase_tilt(asset, grip_rest, float(np.mean(pelvis[:, 2])) - 0.06))
     yaw = heading + np.pi  # the handle side (-x) faces the walker
     turn = pose_matrix(np.zeros((n, 3)), yaw)[:, :3, :3]
     grip_offset = np.einsum("tij,j->ti", turn, (tip @ np.append(grip_rest, 1.0))[:3])
-    grip_xy = path - 0.30 * fwd[:, :2] + sign * 0.22 * left[:, :2]
+    grip_xy = path - 0.18 * fwd[:, :2] + sign * 0.24 * left[:, :2]
     origin = np.concatenate([grip_xy - grip_offset[:, :2], np.zeros((n, 1))], axis=1)  # wheels on the ground
     obj = pose_matrix(origin, yaw) @ tip
     bar, _, _ = spot_world(asset, "pull", obj, parts)

@@ -74,22 +74,27 @@ def _intents(spots: tuple[str, str], frames: np.ndarray) -> list[Intent]:
 
 
 def _ground_grab(setting: Setting, heading: float, path_xy: np.ndarray) -> tuple[np.ndarray, float, Crouch]:
-    """Where an object to be lifted stands (object poses (T, 4, 4)) and the crouch to reach it."""
+    """Where an object to be lifted stands (object poses (T, 4, 4)), how far ahead its centre is,
+    and the crouch to reach it: its near side just beyond the toes, or beyond the knees if the
+    crouch brings them further forward, and never under the head."""
     asset, subject, n = setting.asset, setting.subject, setting.n_frames
     yaw = heading + _upright(asset)
     turn = pose_matrix(np.zeros((1, 3)), np.array([yaw]))[0, :3, :3]
     verts = asset.template.vertices @ turn.T
     fwd = forward_of(np.array([heading]))[0]
-    gap = subject.toe_reach + float(setting.rng.uniform(0.02, 0.06))  # near side just beyond the toes
-    offset = gap - float(np.min(verts @ fwd))
-    xy = path_xy + offset * fwd[:2]
-    obj = on_ground(asset, np.tile(xy, (n, 1)), np.full(n, yaw))
+    near, far = float(np.min(verts @ fwd)), float(np.max(verts @ fwd))
     grips = 0.5 * (asset.spots["grip_left"].position + asset.spots["grip_right"].position)
-    grip_world = turn @ grips
-    reach_forward = offset + float(grip_world @ fwd)
-    far = offset + float(np.max(verts @ fwd)) - float(np.min(verts @ fwd))
-    clear = (gap, far, float(asset.template.vertices[:, 2].max()))  # keep the head out of the object
-    return obj, offset, crouch(subject, float(grips[2]), reach_forward, clear)
+    grip_ahead = float((turn @ grips) @ fwd)
+    top = float(asset.template.vertices[:, 2].max())
+    gap = subject.toe_reach + float(setting.rng.uniform(0.02, 0.06))
+    for _ in range(3):  # the crouch moves the knees; the object then moves clear of them
+        offset = gap - near
+        posture = crouch(subject, float(grips[2]), offset + grip_ahead, (gap, offset + far, top))
+        if posture.knee + 0.07 <= gap:
+            break
+        gap = posture.knee + 0.07
+    xy = path_xy + offset * fwd[:2]
+    return on_ground(asset, np.tile(xy, (n, 1)), np.full(n, yaw)), offset, posture
 
 
 def lift(setting: Setting) -> Motion:
@@ -200,16 +205,18 @@ def overhead(setting: Setting) -> Motion:
     return realise(subject, plan)
 
 
-def reach_ahead(subject: Subject, height: float, max_flex: float = np.deg2rad(70.0),
+def reach_ahead(subject: Subject, height: float, max_flex: float = np.deg2rad(100.0),
                 nearest: float = 0.35) -> tuple[float, Crouch]:
     """How far ahead of the ankles the hands go when pushing or leaning at ``height`` (at least
-    ``nearest``), and the posture: the furthest reach (arms out in front) the body makes without
-    bending past ``max_flex``."""
+    ``nearest``), and the posture: of the reaches the body makes without bending past
+    ``max_flex``, the one with the least knee bend (a body walking while it pushes stoops
+    rather than squats), and of those the furthest (arms out in front)."""
     options = [(f, crouch(subject, height, f)) for f in np.linspace(nearest, nearest + 0.5, 11)]
     good = [(f, c) for f, c in options if c.gap <= 0.02 and c.pitch + c.spine <= max_flex]
-    if good:
-        return good[-1]
-    return min(options, key=lambda fc: abs(fc[1].gap))
+    if not good:
+        return min(options, key=lambda fc: abs(fc[1].gap))
+    least = min(c.drop for _, c in good)
+    return [fc for fc in good if fc[1].drop <= least + 0.03][-1]
 
 
 def _slide(setting: Setting, backwards: bool) -> Motion:
@@ -229,7 +236,7 @@ def _slide(setting: Setting, backwards: bool) -> Motion:
     toes = 0.5 * 0.7 * float(gait_step(np.array(speed), subject.leg_length)) + float(subject.ball["left"][2]) + 0.08
     ahead, posture = reach_ahead(subject, float(spot[2]), nearest=toes + float(spot[0]) - near_face)
     t = setting.t
-    reach = ease((t - 0.2) / 0.6) * (1.0 - ease((t - (duration - 0.5)) / 0.4))
+    reach = ease((t - 0.2) / 0.6) * (1.0 - ease((t - (duration - 0.7)) / 0.6))
     fwd = forward_of(heading)
     turn = pose_matrix(np.zeros((n, 3)), heading)[:, :3, :3]
     origin = np.concatenate([path, np.zeros((n, 1))], axis=1) + ahead * fwd
@@ -348,14 +355,15 @@ def kick(setting: Setting) -> Motion:
     support_xy = np.zeros(2) - sign * 0.09 * left[0, :2]
     stance_xy = np.zeros(2) + sign * 0.09 * left[0, :2]
     ball_xy = support_xy + (0.2 + radius) * fwd[0, :2] + sign * 0.14 * left[0, :2]  # beside and ahead of the toes
-    instep = np.array([*ball_xy, min(radius, 0.18)]) - (radius + 0.11) * fwd[0]  # ankle behind the ball, toes down
+    instep = np.array([*ball_xy, radius + 0.08]) - (radius + 0.08) * fwd[0]  # ankle behind the ball, toes down
     behind = np.array([*stance_xy, 0.0]) - 0.35 * fwd[0] + [0.0, 0.0, 0.28]
     through = np.array([*ball_xy, 0.0]) + 0.1 * fwd[0] + [0.0, 0.0, 2.0 * radius + 0.25]  # over where the ball was
     rest = np.array([*stance_xy, 0.0])
     drop = subject.sole_drop
     keys = np.stack([rest, rest, behind, instep, through, rest, rest]) + [0.0, 0.0, drop]
+    keys[3, 2] = instep[2]  # at the ball the ankle height is set by the ball, not the sole
     swing = keyframes(times, keys, t)
-    pitch = keyframes(times, np.array([0.0, 0.0, 0.6, 0.9, 0.5, 0.0, 0.0]), t)
+    pitch = keyframes(times, np.array([0.0, 0.0, 0.5, 0.7, 0.4, 0.0, 0.0]), t)
     ankle = np.zeros((n, 2, 3))
     ankle[:, 1 - k] = [*support_xy, drop]
     ankle[:, k] = swing
@@ -417,7 +425,7 @@ def swing(setting: Setting) -> Motion:
     fwd, left = forward_of(heading), left_of(heading)
     side = "right"
     t0 = float(rng.uniform(0.25, 0.4)) * duration
-    times = np.array([0.0, t0, t0 + 0.7, t0 + 0.95, t0 + 1.35, duration])
+    times = np.array([0.0, t0, t0 + 0.8, t0 + 1.15, t0 + 1.7, duration])
     # hand position (forward, left, up from the pelvis) and shaft direction in the body's frame
     hand_keys = np.array([[0.35, -0.15, 0.15], [0.35, -0.15, 0.15], [-0.05, -0.45, 0.45], [0.35, -0.35, 0.2],
                           [0.2, 0.3, 0.5], [0.35, -0.15, 0.15]])
@@ -431,7 +439,7 @@ def swing(setting: Setting) -> Motion:
     shaft /= np.linalg.norm(shaft, axis=1, keepdims=True)
     obj = _held_upright(asset, bar, heading, shaft)
     palm = fwd - np.sum(fwd * shaft, axis=1, keepdims=True) * shaft
-    hand = grip_on(side, bar, shaft, palm, np.ones(n), -left - 0.5 * UP)
+    hand = grip_on(side, bar, shaft, palm, np.ones(n), -UP - 0.4 * left)
     plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, spine_flex=0.12, spine_twist=twist,
                 head_pitch=0.05, head_yaw=-0.6 * twist, hands=[hand], object_pose=obj, attach=side, step_width=0.3,
                 intents=[Intent(f"{side}_hand", "handle", np.ones(n, dtype=bool))])

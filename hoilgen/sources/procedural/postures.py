@@ -26,13 +26,15 @@ MAX_SHIN_LEAN = 35.0  # degrees: beyond the ankle's 20 degrees of dorsiflexion t
 @dataclass(frozen=True)
 class Crouch:
     """A reaching posture: pelvis drop and shift back (m), pelvis pitch and spine flexion (rad),
-    and by how much the reached point lies beyond the comfortable reach (``gap``, m)."""
+    by how much the reached point lies beyond the comfortable reach (``gap``, m) and how far
+    ahead of the ankles the knees come (``knee``, m)."""
 
     drop: float = 0.0
     back: float = 0.0
     pitch: float = 0.0
     spine: float = 0.0
     gap: float = 0.0
+    knee: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +47,7 @@ class PostureTable:
     spine: np.ndarray
     shoulder: np.ndarray
     head: np.ndarray
+    knee: np.ndarray
     reach: float
 
 
@@ -73,7 +76,7 @@ def posture_table(skeleton: Skeleton, stand_height: float, sole_drop: float, pal
     mass_x = 0.45 * hip_x + 0.35 * 0.5 * (hip_x + shoulder[:, 0]) + 0.2 * knee_x
     ok = (span <= 0.985 * (thigh + shin)) & (shin_lean <= np.deg2rad(MAX_SHIN_LEAN)) & (hip_flex <= np.deg2rad(115.0))
     ok &= np.abs(mass_x - 0.05) <= 0.13
-    return PostureTable(drop[ok], back[ok], pitch[ok], spine[ok], shoulder[ok], head[ok], 0.8 * palm_reach)
+    return PostureTable(drop[ok], back[ok], pitch[ok], spine[ok], shoulder[ok], head[ok], knee_x[ok], 0.8 * palm_reach)
 
 
 def reach(table: PostureTable, height: float, forward: float, clear: tuple[float, float, float] | None = None) -> Crouch:
@@ -90,4 +93,5 @@ def reach(table: PostureTable, height: float, forward: float, clear: tuple[float
         over = (table.head[:, 0] > near - 0.12) & (table.head[:, 0] < far + 0.12) & (table.head[:, 1] < top + 0.12)
         cost = np.where(over, np.inf, cost) if not over.all() else cost
     i = int(np.argmin(cost))
-    return Crouch(float(table.drop[i]), float(table.back[i]), float(table.pitch[i]), float(table.spine[i]), float(gap[i]))
+    return Crouch(float(table.drop[i]), float(table.back[i]), float(table.pitch[i]), float(table.spine[i]), float(gap[i]),
+                  float(table.knee[i]))

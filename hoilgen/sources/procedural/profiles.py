@@ -114,7 +114,7 @@ BEHAVE = Profile(
                           "stool", "trashbin", "plasticcontainer", "suitcase", "yogaball"), 2.0, (4.0, 7.0)),
         Activity("pull", ("boxlarge", "boxmedium", "table", "tablesmall", "chairwood", "chairblack", "stool",
                           "trashbin", "plasticcontainer", "suitcase"), 1.5, (4.0, 7.0)),
-        Activity("sit", ("chairblack", "chairwood", "stool", "yogaball", "boxlarge"), 2.5, (5.0, 9.0)),
+        Activity("sit", ("chairblack", "chairwood", "stool", "boxlarge"), 2.5, (5.0, 9.0)),
         Activity("overhead", ("boxsmall", "boxtiny", "basketball", "yogaball", "boxmedium"), 1.0, (3.0, 5.0)),
         Activity("kick", ("basketball", "yogaball"), 0.5, (2.0, 4.0)),
     ),

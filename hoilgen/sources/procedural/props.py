@@ -8,7 +8,7 @@ the tables in the profiles name the figures used.
 Spot vocabulary shared with the actions: ``grip_left``/``grip_right`` (two-hand hold, on the
 object's +y/-y sides), ``push_left``/``push_right`` (palms on the near, -x face), ``handle``
 (one hand closes round a bar), ``top`` (upper face), ``kick`` (the -x side of a ball),
-``wear`` (the face of a backpack that lies on the wearer's back), ``seat`` (where a pelvis rests).
+``wear`` (the face of a backpack that lies on the wearer's back).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ X, Y, Z = np.eye(3)
 
 def box_spots(depth: float, width: float, height: float) -> dict[str, Spot]:
     """Grip, push and top spots of a box-shaped object resting on z = 0 (the user at -x)."""
-    grip_x = -depth / 2 + min(depth / 2, 0.15)  # hands on the sides, towards the near edge
+    grip_x = -depth / 2 + min(depth / 2, 0.12)  # hands on the sides, towards the near edge
     if height >= 0.6:  # tall: palms on the upper near face
         push = ((-depth / 2, 0.85 * height), (-1.0, 0.0, 0.0))
     else:  # low: palms flat on the top, just behind the near edge, pressing forward and down
@@ -164,7 +164,7 @@ def tote_bag(name: str = "shoppingbag", size: Sequence[float] = (0.14, 0.38, 0.6
 
 
 def ball(name: str, diameter: float, category: str = "ball", subdivisions: int = 3) -> ObjectAsset:
-    """A ball resting on the ground; ``seat`` is its top (a yoga ball is sat on)."""
+    """A ball resting on the ground (grips on its sides, ``kick`` behind it)."""
     r = diameter / 2
     mesh = sphere(r, subdivisions).translated((0, 0, r))
     side = np.array([0.0, 1.0, 0.0])
@@ -174,7 +174,6 @@ def ball(name: str, diameter: float, category: str = "ball", subdivisions: int =
         "push_left": Spot((-r * np.cos(0.5), r * 0.3, r + r * 0.4), (-np.cos(0.5), 0.3, 0.4)),
         "push_right": Spot((-r * np.cos(0.5), -r * 0.3, r + r * 0.4), (-np.cos(0.5), -0.3, 0.4)),
         "top": Spot((0.0, 0.0, diameter), Z),
-        "seat": Spot((0.0, 0.0, diameter), Z),
         "kick": Spot((-r, 0.0, r), -X),
     }
     return ObjectAsset(assemble(name, category, [(mesh, 0)]), spots, (diameter, diameter, diameter))

@@ -2,9 +2,9 @@
 
 Contact uses the render pipeline's own rule (:func:`hoilgen.labels.mesh_contact`: a vertex
 closer than 5 cm to the other surface). Interpenetration is measured with the generalised
-winding number (Jacobson et al. 2013): a body vertex is inside the object when the object's
-winding number there exceeds 1/2 (which holds for objects made of overlapping closed shells
-too), and its depth is its distance to the object's surface. Used by the tests and by
+winding number (Jacobson et al. 2013), shell by shell: a body vertex is inside the object when
+the winding number of one of its closed shells exceeds 1/2 there, and its depth is its distance
+to that shell's surface. Used by the tests and by
 ``tests/bench/procedural.py``.
 """
 
@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from hoilgen.labels import mesh_contact, point_triangle_distance
 
@@ -47,20 +49,42 @@ def winding_number(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, 
     return out
 
 
+def shells(faces: np.ndarray, n_vertices: int) -> list[np.ndarray]:
+    """The faces (index arrays) of each connected shell of a mesh (shells share no vertex)."""
+    faces = np.asarray(faces)
+    graph = coo_matrix((np.ones(2 * len(faces)), (np.repeat(faces[:, 0], 2), faces[:, 1:].ravel())),
+                       shape=(n_vertices, n_vertices))
+    _, label = connected_components(graph, directed=False)
+    face_label = label[faces[:, 0]]
+    order = np.argsort(face_label, kind="stable")
+    cuts = np.flatnonzero(np.diff(face_label[order])) + 1
+    return np.split(order, cuts)
+
+
 def penetration_depth(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Depth (N,) of each point inside the mesh (0 outside): distance to the nearest surface."""
+    """Depth (N,) of each point inside the mesh (0 outside).
+
+    Shell by shell (an object is a union of closed shells): a point is inside a shell where the
+    shell's winding number exceeds 1/2, only points in the shell's bounding box are tested, and
+    the depth is the largest distance to the surface of a shell the point is inside (at most the
+    true depth in the union where shells overlap).
+    """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
     depth = np.zeros(len(points))
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    near = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
-    if near.size == 0:
-        return depth
-    inside = near[winding_number(points[near], vertices, faces) > 0.5]
-    tri = vertices[np.asarray(faces)]
-    for i in inside:  # only the few vertices that are inside: one vectorised distance row each
-        p = np.broadcast_to(points[i], (len(tri), 3))
-        depth[i] = float(point_triangle_distance(p, tri[:, 0], tri[:, 1], tri[:, 2]).min())
+    for shell in shells(faces, len(vertices)):
+        tri_faces = faces[shell]
+        corners = vertices[np.unique(tri_faces)]
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        near = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+        if near.size == 0:
+            continue
+        inside = near[winding_number(points[near], vertices, tri_faces) > 0.5]
+        tri = vertices[tri_faces]
+        for i in inside:  # only the few vertices that are inside: one vectorised distance row each
+            p = np.broadcast_to(points[i], (len(tri), 3))
+            depth[i] = max(depth[i], float(point_triangle_distance(p, tri[:, 0], tri[:, 1], tri[:, 2]).min()))
     return depth
 
 

@@ -197,63 +197,67 @@ def ride_scooter(setting: Setting) -> Motion:
 def ride_skateboard(setting: Setting) -> Motion:
     """Skateboarding: a sideways stance on the deck, knees bent, pushing off once or twice.
 
-    During a push the rear foot leaves the deck, plants on the ground beside the board (where it
-    stays while the board rolls on), and steps back onto the deck's tail.
+    During a push the rear foot steps off the deck's tail onto the ground beside the front foot,
+    stays planted there while the board rolls on (for about 0.6 m of travel), and steps back
+    onto the tail; it turns from across the board to along it and back as it goes.
     """
     rng, subject, asset, n, fps = setting.rng, setting.subject, setting.asset, setting.n_frames, setting.fps
     t = setting.t
     duration = n / fps
     regular = rng.random() < 0.6  # left foot forward
+    cruise = float(rng.uniform(1.8, 3.0))
     pushes = [float(rng.uniform(0.4, 1.0))]
     if duration > 4.5:
         pushes.append(pushes[0] + float(rng.uniform(2.0, 3.0)))
-    speed = float(rng.uniform(1.8, 3.2)) + sum(0.4 * ease((t - p - 0.5) / 0.5) for p in pushes)
-    heading0 = float(rng.uniform(-np.pi, np.pi))
+    speed = cruise + sum(0.4 * ease((t - p - 0.4) / 0.5) for p in pushes)
     bend = float(rng.uniform(-0.06, 0.06))
-    step = speed / fps
-    travelled = np.concatenate([[0.0], np.cumsum(0.5 * (step[1:] + step[:-1]))])
-    direction = heading0 + bend * travelled
-    path = np.concatenate([[[0.0, 0.0]], np.cumsum(np.stack([np.cos(direction[1:]), np.sin(direction[1:])], 1)
-                                                    * step[1:, None], axis=0)])
+    travelled = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) / fps)])
+    direction = float(rng.uniform(-np.pi, np.pi)) + bend * travelled
+    step = np.stack([np.cos(direction), np.sin(direction)], axis=1) * (speed / fps)[:, None]
+    path = np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (step[1:] + step[:-1]), axis=0)])
     lean = np.arctan(speed**2 * bend / GRAVITY)
     obj = _vehicle_pose(path, direction, lean)
-    face = direction - np.pi / 2 if regular else direction + np.pi / 2  # the front foot points the way
+    turn = 1.0 if regular else -1.0
+    face = direction - turn * np.pi / 2  # the rider faces the board's side; the front foot leads
     front, rear = ("left", "right") if regular else ("right", "left")
-    spots = {"left": "deck_front" if regular else "deck_rear", "right": "deck_rear" if regular else "deck_front"}
-    yaw = np.stack([face + (0.35 if spots["left"] == "deck_front" else 0.1) * (1 if regular else -1),
-                    face - (0.35 if spots["right"] == "deck_front" else 0.1) * (1 if regular else -1)], axis=1)
+    spots = {front: "deck_front", rear: "deck_rear"}
+    across = {front: face + turn * 0.35, rear: face - turn * 0.1}  # feet across the deck, the front one turned
+    yaw = np.stack([across["left"], across["right"]], axis=1)
     ankle, foot_rot = _feet_on(asset, subject, (spots["left"], spots["right"]), obj, None, yaw, np.zeros((n, 2)),
                                lean, ball=False)
-    on_deck = np.ones(n, dtype=bool)
     k = 0 if rear == "left" else 1
-    fwd_travel = forward_of(direction)
-    side_out = left_of(direction) * (-1.0 if regular else 1.0) * -1.0  # the rear foot steps down on the toe side
+    on_deck = np.ones(n, dtype=bool)
+    toe_side = forward_of(face)
+    front_k = 1 - k
     for p in pushes:
-        lift = ease((t - p) / 0.25) - ease((t - p - 0.75) / 0.3)
-        plant_t = p + 0.25
-        i_plant = min(int(round(plant_t * fps)), n - 1)
-        ground = ankle[i_plant, k].copy() + 0.15 * fwd_travel[i_plant] + 0.22 * side_out[i_plant]
+        contact = 0.6 / float(np.interp(p, t, speed))  # seconds on the ground
+        down, up = p + 0.3, p + 0.3 + contact
+        i_down = min(int(round(down * fps)), n - 1)
+        ground = ankle[i_down, front_k] + 0.2 * toe_side[i_down] + 0.05 * forward_of(direction[i_down])
         ground[2] = subject.sole_drop
-        planted = (t >= plant_t) & (t <= p + 0.75)
-        target = np.where(planted[:, None], ground, ankle[:, k] + lift[:, None] * (ground - ankle[:, k]))
-        hop = 0.06 * np.sin(np.pi * np.clip((t - p) / 0.25, 0, 1)) + 0.06 * np.sin(np.pi * np.clip((t - p - 0.75) / 0.3, 0, 1))
+        out_w = ease((t - p) / 0.3)  # off the tail, onto the ground
+        back_w = ease((t - up) / 0.45)  # back onto the tail, catching up with the board
+        away = out_w * (1.0 - back_w)
+        hop = 0.07 * (np.sin(np.pi * np.clip((t - p) / 0.3, 0, 1)) + np.sin(np.pi * np.clip((t - up) / 0.45, 0, 1)))
+        target = ankle[:, k] + away[:, None] * (ground - ankle[:, k])
         target[:, 2] += hop
-        inside = (t >= p) & (t <= p + 1.05)
-        ankle[inside, k] = target[inside]
-        foot_rot[inside, k] = foot_rotation(direction[inside] + (0.0 if regular else 0.0))
-        on_deck &= ~inside
+        window = (t >= p) & (t <= up + 0.45)
+        ankle[window, k] = target[window]
+        pushing_yaw = across[rear] + away * np.angle(np.exp(1j * (direction - across[rear])))  # along the board
+        foot_rot[window, k] = foot_rotation(pushing_yaw[window])
+        on_deck &= ~window
     centre = 0.5 * (ankle[:, 0] + ankle[:, 1])
     pelvis = centre.copy()
     deck = np.max(ankle[:, :, 2], axis=1)
     pelvis[:, 2] = deck - subject.sole_drop + subject.stand_height - 0.025 - float(rng.uniform(0.06, 0.12))
-    heading = face
-    ceiling = reachable_height(subject, pelvis[:, :2], heading, ankle)
+    ceiling = reachable_height(subject, pelvis[:, :2], face, ankle)
     pelvis[:, 2] = np.minimum(pelvis[:, 2], smooth(np.minimum(pelvis[:, 2], ceiling - 0.01), 2.0))
+    pelvis[:, :2] = smooth(pelvis[:, :2], 3.0)
     knee_pole = np.stack([forward_of(yaw[:, 0]), forward_of(yaw[:, 1])], axis=1) + 0.1 * UP
     intents = [Intent(f"{front}_foot", "deck_front", np.ones(n, dtype=bool)), Intent(f"{rear}_foot", "deck_rear", on_deck)]
     plan = Plan(
-        fps=fps, heading=heading, path=path, pelvis=pelvis, pelvis_pitch=0.15, pelvis_roll=0.0,
-        spine_flex=0.15, spine_twist=(0.25 if regular else -0.25), head_yaw=(0.7 if regular else -0.7),
-        head_pitch=0.15, elbow=0.35, feet=FeetPlan(ankle, foot_rot, knee_pole), object_pose=obj, intents=intents,
+        fps=fps, heading=face, path=path, pelvis=pelvis, pelvis_pitch=0.15, pelvis_roll=0.0,
+        spine_flex=0.15, spine_twist=0.25 * turn, head_yaw=0.7 * turn, head_pitch=0.15, elbow=0.35,
+        feet=FeetPlan(ankle, foot_rot, knee_pole), object_pose=obj, intents=intents,
     )
     return realise(subject, plan)

@@ -1,4 +1,4 @@
-"""Sitting down on chairs, stools, balls and boxes; leaning back, reclining and swivelling.
+"""Sitting down on chairs, stools and boxes; leaning back, reclining and swivelling.
 
 A sitter stands in front of the seat facing away from it (half the sequences first walk up
 to it and turn round), lowers the pelvis back and down onto the seat with the trunk leaning
@@ -81,8 +81,12 @@ def _sit(setting: Setting, recline: bool = False, swivel: bool = False) -> Motio
     seat, _, _ = spot_world(asset, seat_name, obj, parts)
     heading = yaw + swivel_angle
     fwd = forward_of(heading)
-    thigh = float(np.linalg.norm(subject.skeleton.bone(4)))
-    stand_spot = seat[:, :2] + (thigh + 0.02) * fwd[:, :2]
+    sk = subject.skeleton
+    thigh, leg = float(np.linalg.norm(sk.bone(4))), subject.leg_length
+    # feet a thigh's length ahead, nearer for a high seat: the legs must still reach the ground
+    drop = float(seat[0, 2]) + subject.seat_drop - float(subject.rest[0, 1] - subject.rest[1, 1]) - subject.sole_drop
+    ahead = min(thigh + 0.02, np.sqrt(max((0.95 * leg) ** 2 - drop**2, 0.09)))
+    stand_spot = seat[:, :2] + ahead * fwd[:, :2]
     if approach:
         walk_w = ease(tl.progress * (tl.phase == 0) + (tl.phase > 0))
         start = stand_spot[0] + float(rng.uniform(1.0, 1.4)) * fwd[0, :2]
@@ -129,7 +133,7 @@ def _sit(setting: Setting, recline: bool = False, swivel: bool = False) -> Motio
 
 
 def sit(setting: Setting) -> Motion:
-    """Sitting down on a chair, stool, ball or box, sitting a while, maybe standing up again."""
+    """Sitting down on a chair, stool or box, sitting a while, maybe standing up again."""
     return _sit(setting)
 
 
