@@ -106,7 +106,8 @@ class CPPool(GridPool):
         self.f_part = _mlp(in_channels, in_channels, num_classes)
         self.f_contact = _mlp(in_channels, in_channels, 1)
         self.keypoint_context = KeypointContext(in_channels, query_dim)
-        self.f_imp = _mlp(3 * in_channels, in_channels, 1)
+        # No output bias: a constant shift of every logit cancels in the per-cell softmax.
+        self.f_imp = nn.Sequential(nn.Linear(3 * in_channels, in_channels), nn.GELU(), nn.Linear(in_channels, 1, bias=False))
         self.register_buffer("part_weights", torch.tensor(config.part_weights, dtype=torch.float32))
 
     def pooling_logits(
