@@ -53,7 +53,8 @@ def _geometries(config: render.RenderConfig) -> list[render.FrameGeometry]:
             for posed in render.pose_frames(frames, models):
                 state = posed.frame.object
                 template = source.template(state.template) if state is not None and context.object_kept else None
-                geometry = render.frame_geometry(posed, template, context, sensor, config)
+                closed = template is not None and render.scene.is_closed(template.faces)
+                geometry = render.frame_geometry(posed, template, context, sensor, config, closed)
                 if not isinstance(geometry, str):
                     out.append(geometry)
     return out
