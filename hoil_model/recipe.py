@@ -136,6 +136,10 @@ def _join(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
+_KINDS = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array", dict: "a table"}
+
+
 def _kind(value: Any) -> str:
-    names = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array", dict: "a table"}
-    return f"{names.get(type(value), type(value).__name__)} ({value!r})" if not isinstance(value, (dict, list)) else names[type(value)]
+    """How an error message names a TOML value: its kind, and the value itself unless it is a container."""
+    kind = _KINDS.get(type(value), type(value).__name__)
+    return kind if isinstance(value, (dict, list)) else f"{kind} ({value!r})"
