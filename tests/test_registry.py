@@ -25,3 +25,5 @@ def test_unknown_names_and_procedural_only_roots_are_user_errors(tmp_path):
         open_source("nosuch")
     with pytest.raises(UserError, match="procedural only"):
         open_source("road", root=str(tmp_path))
+    with pytest.raises(UserError, match="--root"):
+        open_source("behave", body_model=str(tmp_path))  # a user's SMPL folder means nothing to procedural data

@@ -32,6 +32,8 @@ def open_source(name: str, *, root: str | None = None, body_model: str = "open",
         raise UserError(f"{name} is procedural only and has no release to read; omit --root")
     if root is not None:
         return _reader(name, root, body_model=body_model, seed=seed, **options)
+    if str(body_model) != "open":
+        raise UserError("--body-model applies to a release read with --root; the procedural sources render the open body")
     return _procedural(name, seed=seed, **options)
 
 
