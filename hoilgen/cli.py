@@ -206,6 +206,52 @@ def export_command(
     print(f"wrote {inspect.export_ply(path, frame, out)}")
 
 
+# --- datasets, preview (library: hoilgen.sources.procedural.listing, hoilgen.contact_sheet) ---------
+
+
+@app.command("datasets")
+def datasets_command(
+    names: list[str] = typer.Argument(None, help="datasets to show (default: all)"),
+    detail: bool = typer.Option(False, "--detail", help="every object, what each action does, the --root layout"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON instead of text"),
+) -> None:
+    """List the datasets: procedural profiles (objects, actions, frame rates) and what --root expects."""
+    import json
+    from dataclasses import asdict
+
+    from hoilgen.errors import UserError
+    from hoilgen.sources.procedural.listing import dataset_infos, format_datasets
+
+    infos = dataset_infos()
+    unknown = sorted(set(names or ()) - {i.name for i in infos})
+    if unknown:
+        raise UserError(f"unknown dataset {unknown[0]!r}; choose from {', '.join(i.name for i in infos)}")
+    infos = [i for i in infos if not names or i.name in names]
+    print(json.dumps([asdict(i) for i in infos], indent=2) if as_json else format_datasets(infos, detail))
+
+
+@app.command("preview")
+def preview_command(
+    dataset: str = typer.Option(..., "--dataset", help="behave, chairs, hodome, omomo, intercap; road, mix (procedural)"),
+    out: Path = typer.Option(..., "--out", help="PNG file to write"),
+    frames: int = typer.Option(6, "--frames", help="sample frames (one per sequence, 1-12)"),
+    seed: int = typer.Option(0, "--seed", help="global seed"),
+    beams: int = typer.Option(None, "--beams", help="uniform beams over -25..+3 deg (default 64; or --sensor)"),
+    sensor: str = typer.Option(None, "--sensor", help="sensor preset name or .toml file"),
+    range_min: float = typer.Option(6.0, "--range-min", help="nearest human range, m"),
+    range_max: float = typer.Option(10.0, "--range-max", help="farthest human range, m"),
+    root: str = typer.Option(None, "--root", help="dataset release folder (default: procedural source)"),
+    body_model: str = typer.Option("open", "--body-model", help="with --root: 'open' or a folder of SMPL-family files"),
+) -> None:
+    """Draw a contact sheet of sample frames: meshes and LiDAR points coloured by part, contact marked."""
+    from hoilgen.contact_sheet import contact_sheet
+    from hoilgen.render import RenderConfig
+
+    config = RenderConfig(dataset=dataset, beams=beams, sensor=sensor, seed=seed, range_min=range_min,
+                          range_max=range_max, wall_prob=0.0, root=root, body_model=body_model)
+    print(f"wrote {contact_sheet(config, out, frames)}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``hoilgen`` console script."""
     console.run(app, "hoilgen", argv)

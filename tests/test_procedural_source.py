@@ -114,6 +114,7 @@ def test_mix_pattern_follows_the_ratios_smoothly():
 
 def test_mix_source_interleaves_profiles_and_prefixes_templates(model):
     mix = MixSource(seed=0, body_model=model)
+    assert mix.fps == 30.0 and mix.sources["hodome"].fps == 30.0  # one rate for every shard of the mixture
     refs = list(itertools.islice(mix.sequences(), 146))
     counts = {name: sum(r.dataset == name for r in refs) for name in MIX_RATIOS}
     assert counts == {name: 2 * ratio for name, ratio in MIX_RATIOS.items()}

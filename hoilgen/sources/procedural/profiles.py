@@ -328,7 +328,7 @@ ROAD_OBJECTS = _table({
 })
 ROAD = Profile(
     name="road",
-    title="road: cycling, e-scooters, umbrellas, strollers, trolleys, luggage and bags (no real counterpart)",
+    title="street interactions: cycling, e-scooters, umbrellas, strollers, trolleys, luggage and bags (no real counterpart)",
     fps=10.0,
     family="smpl",
     subjects=("male", "female") * 20,

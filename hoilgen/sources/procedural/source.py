@@ -59,10 +59,10 @@ class ProceduralSource:
 
     kind = "procedural"
 
-    def __init__(self, profile: Profile | str, seed: int = 0, body_model=None) -> None:
+    def __init__(self, profile: Profile | str, seed: int = 0, body_model=None, fps: float | None = None) -> None:
         self.profile = profile_named(profile) if isinstance(profile, str) else profile
         self.name = self.profile.name
-        self.fps = float(self.profile.fps)
+        self.fps = float(self.profile.fps if fps is None else fps)  # motion is planned in seconds: any rate works
         self.seed = int(seed)
         self._model = body_model
         self._assets: dict[str, ObjectAsset] = {}
@@ -184,20 +184,21 @@ class MixSource:
     robin picks for slot ``g`` (each profile's own sequences in their own order), so the mixture
     is deterministic and every prefix holds the profiles near their ratios. Object templates
     are named ``<dataset>/<object>`` since profiles share object names with different meshes.
+    Every profile is generated at one frame rate (``fps``, 30 by default) so a shard of the
+    mixture has a single rate.
     """
 
     kind = "procedural"
     name = "mix"
 
-    def __init__(self, seed: int = 0, ratios: Mapping[str, int] = MIX_RATIOS, body_model=None) -> None:
+    def __init__(self, seed: int = 0, ratios: Mapping[str, int] = MIX_RATIOS, body_model=None, fps: float = 30.0) -> None:
         if body_model is None:
             from hoilgen.body import load_body_model
 
             body_model = load_body_model("open")
-        self.sources = {name: ProceduralSource(name, seed, body_model) for name in ratios}
+        self.fps = float(fps)
+        self.sources = {name: ProceduralSource(name, seed, body_model, fps=self.fps) for name in ratios}
         self.pattern = mix_pattern(ratios)
-        rates = {s.fps for s in self.sources.values()}
-        self.fps = float(max(rates))  # mixed rates: each sequence carries its own (SequenceRef.fps)
 
     def sequences(self) -> Iterator[SequenceRef]:
         counts = dict.fromkeys(self.sources, 0)
