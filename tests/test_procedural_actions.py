@@ -30,7 +30,7 @@ FAST = [
     ("lift", "behave", "boxsmall", 6.0),
     ("sit", "behave", "chairwood", 6.0),
     ("ride_bicycle", "road", "bicycle", 4.0),
-    ("push", "behave", "boxlarge", 4.0),
+    ("push", "behave", "tablesmall", 4.0),
     ("carry_side", "road", "suitcase", 4.0),
     ("umbrella", "road", "umbrella", 4.0),
 ]

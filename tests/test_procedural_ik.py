@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hoilgen.body import load_body_model
-from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_axis_angle, within_limits
+from hoilgen.body.pose import matrix_to_axis_angle, within_limits
 from hoilgen.sources.procedural import ik
 
 

@@ -35,6 +35,13 @@ def test_timeline_fills_the_sequence_in_order_and_ramps_once():
     assert ramp[tl.mask("a")].max() == 0.0 and ramp[tl.mask("c")].min() == 1.0 and np.all(np.diff(ramp) >= -1e-12)
 
 
+def test_timeline_fixed_phases_keep_their_seconds_and_the_free_one_fills_the_rest():
+    tl = motion.timeline([("walk", 1.0), ("sit", None), ("rise", 0.5)], 151, 30.0)
+    np.testing.assert_allclose(tl.durations, [1.0, 3.5, 0.5])
+    squeezed = motion.timeline([("a", 4.0), ("b", None), ("c", 4.0)], 61, 30.0)  # 8 s do not fit in 2 s
+    assert squeezed.durations.sum() == pytest.approx(2.0) and squeezed.durations[0] == pytest.approx(squeezed.durations[2])
+
+
 def test_slerp_hits_its_ends_and_stays_on_the_shortest_arc():
     a, b = np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, 1.2])
     np.testing.assert_allclose(motion.slerp(a, b, 0.0), a, atol=1e-9)

@@ -94,6 +94,21 @@ def test_every_activity_names_an_action_whose_spots_its_objects_have():
                 assert set(REQUIRED_SPOTS[activity.action]) <= spots, (profile.name, activity.action, name)
 
 
+def test_pushed_objects_are_high_enough_to_push_while_walking_and_lifted_ones_to_grip():
+    from hoilgen.sources.procedural.manipulation import LIFT_MIN_GRIP, PUSH_MIN_HEIGHT
+
+    for profile in PROFILES.values():
+        for activity in profile.activities:
+            if activity.action in ("push", "pull"):
+                for name in activity.objects[:4]:
+                    spots = profile.objects[name]().spots
+                    assert min(spots["push_left"].position[2], spots["push_right"].position[2]) >= PUSH_MIN_HEIGHT, name
+            if activity.action == "lift":
+                for name in activity.objects:
+                    spots = profile.objects[name]().spots
+                    assert min(spots["grip_left"].position[2], spots["grip_right"].position[2]) >= LIFT_MIN_GRIP, name
+
+
 def test_profiles_carry_their_datasets_character():
     assert PROFILES["behave"].fps == 30 and PROFILES["hodome"].fps == 60 and PROFILES["road"].fps == 10
     assert len(PROFILES["behave"].subjects) == 8 and PROFILES["behave"].subjects.count("female") == 3

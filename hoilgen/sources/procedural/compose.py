@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_axis_angle
 from hoilgen.sources.procedural.gait import Gait, arm_swing, place_feet, plan_feet
 from hoilgen.sources.procedural.ik import LEFT_ARM, LEFT_LEG, RIGHT_ARM, RIGHT_LEG, clip_to_limits, fk, point_on, solve_limb
 from hoilgen.sources.procedural.motion import curl_fingers, relaxed_arms, root_rotvec, set_head, set_spine, slerp
@@ -26,21 +25,25 @@ ARMS = {"left": LEFT_ARM, "right": RIGHT_ARM}
 LEGS = {"left": LEFT_LEG, "right": RIGHT_LEG}
 EFFECTORS = ("left_hand", "right_hand", "left_foot", "right_foot", "pelvis", "back")
 TRUNK_AND_HEAD = (3, 6, 9, 12, 15)
+APPROACH = 0.12  # m: a hand not yet (or no longer) holding hovers this far off the surface
+SMOOTH_SECONDS = 0.03  # limb solutions are smoothed over this (a Gaussian's sigma) against frame-to-frame jumps
 
 
 @dataclass(frozen=True, eq=False)
 class HandPlan:
-    """Where one hand goes: effector ``target`` (T, 3), wanted hand ``rotation`` (T, 3, 3), how
-    much it follows (``weight`` (T,) in [0, 1]; 0 leaves the relaxed arm), whether the effector is
-    the grip inside the curled fingers (a bar) or the palm's centre (a flat surface), and where
-    the elbow points (``pole`` (T, 3))."""
+    """Where one hand goes: effector ``target`` (T, 3), wanted hand ``rotation`` (T, 3, 3; None for
+    a palm on a surface whose fingers point on along the arm), how much it follows (``weight`` (T,) in [0, 1]; 0 leaves the relaxed arm), whether the effector is
+    the grip inside the curled fingers (a bar) or the palm's centre (a flat surface), where the
+    elbow points (``pole`` (T, 3)) and the side the hand comes from and leaves to (``away``
+    (T, 3), out of the surface): while the weight is below 1 the hand hovers off that way."""
 
     side: str
     target: np.ndarray
-    rotation: np.ndarray
+    rotation: np.ndarray | None
     weight: np.ndarray
     grip: bool
     pole: np.ndarray
+    away: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,6 +133,20 @@ def hand_rotation(side: str, fingers: np.ndarray, palm_normal: np.ndarray) -> np
     return frame(fingers, np.asarray(palm_normal, dtype=np.float64)) @ np.swapaxes(rest, -1, -2)
 
 
+THUMB_ROLL = np.deg2rad(20.0)  # a flat hand rolls its thumb side up: the thumb hangs below the palm
+
+
+def palm_rotation(side: str, fingers: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """World rotations (T, 3, 3) of a flat hand on a surface with outward ``normal``: the palm
+    faces into it, the fingers point along ``fingers`` (made square to the normal), the hand
+    rolled by :data:`THUMB_ROLL` so the thumb's side lifts off the surface."""
+    palm = -np.asarray(normal, dtype=np.float64)
+    fingers = np.asarray(fingers, dtype=np.float64)
+    thumb = np.cross(fingers, palm) * (-1.0 if side == "left" else 1.0)
+    thumb /= np.maximum(np.linalg.norm(thumb, axis=-1, keepdims=True), 1e-12)
+    return hand_rotation(side, fingers, np.cos(THUMB_ROLL) * palm + np.sin(THUMB_ROLL) * thumb)
+
+
 def effector_offset(subject: Subject, side: str, grip: bool) -> np.ndarray:
     """Rest-frame offset of a hand's effector point from its wrist joint."""
     return subject.grip[side] if grip else subject.palm[side]
@@ -148,19 +165,20 @@ def realise(subject: Subject, plan: Plan) -> Motion:
     if plan.feet is None:
         gait = plan.gait or plan_feet(subject, plan.path, plan.heading, plan.fps, step_width=plan.step_width)
         relaxed_arms(pose, *arm_swing(gait, plan.arm_swing), elbow=plan.elbow)
-        pose = place_feet(subject, pose, pelvis, gait.ankle, gait.yaw)
+        pose = place_feet(subject, pose, pelvis, gait.ankle, gait.yaw, smooth_frames=SMOOTH_SECONDS * plan.fps)
     else:
         relaxed_arms(pose, 0.0, 0.0, elbow=plan.elbow)
         for k, side in enumerate(("left", "right")):
             pose = solve_limb(subject.skeleton, pose, pelvis, LEGS[side], plan.feet.ankle[:, k], plan.feet.pole[:, k],
-                              end_rotation=plan.feet.rotation[:, k], rotation_weight=1.0)
+                              end_rotation=plan.feet.rotation[:, k], rotation_weight=1.0,
+                              smooth_frames=SMOOTH_SECONDS * plan.fps)
 
     lap = np.broadcast_to(np.asarray(plan.lap, dtype=np.float64), (n,))
     busy = {h.side for h in plan.hands}
     hands = list(plan.hands) + [_on_thigh(subject, pose, pelvis, side, lap, plan.heading)
                                 for side in ("left", "right") if side not in busy and lap.any()]
     for hand in hands:
-        pose = _place_hand(subject, pose, pelvis, hand)
+        pose = _place_hand(subject, pose, pelvis, hand, SMOOTH_SECONDS * plan.fps)
     curl = {h.side: GRIP_CURL * np.clip(h.weight, 0, 1) if h.grip else 0.15 - 0.35 * np.clip(h.weight, 0, 1)
             for h in hands}  # fingers close round bars, and lift a little off surfaces the palm presses
     curl_fingers(pose, curl.get("left", 0.15), curl.get("right", 0.15))
@@ -200,7 +218,7 @@ def _carried(subject: Subject, plan: Plan, g_rot: np.ndarray, joints: np.ndarray
     wrist = WRIST[hand.side]
     offset = effector_offset(subject, hand.side, hand.grip)
     planned = np.tile(np.eye(4), (len(joints), 1, 1))
-    planned[:, :3, :3], planned[:, :3, 3] = hand.rotation, hand.target
+    planned[:, :3, :3], planned[:, :3, 3] = hand.rotation, hand.target  # held objects come with a hand rotation
     actual = np.tile(np.eye(4), (len(joints), 1, 1))
     actual[:, :3, :3], actual[:, :3, 3] = g_rot[:, wrist], point_on(g_rot, joints, wrist, offset)
     held = hand.weight > 0.5
@@ -208,7 +226,7 @@ def _carried(subject: Subject, plan: Plan, g_rot: np.ndarray, joints: np.ndarray
     return np.where(held[:, None, None], moved, plan.object_pose)
 
 
-def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: HandPlan) -> np.ndarray:
+def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: HandPlan, smooth_frames: float) -> np.ndarray:
     """One arm onto its hand target, blended joint by joint from the relaxed arm by its weight.
 
     The arm is solved for the full target wherever the weight is above zero and its joints are
@@ -222,10 +240,22 @@ def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: Ha
     offset = effector_offset(subject, hand.side, hand.grip)
     limb = ARMS[hand.side]
     collar = 13 if hand.side == "left" else 14
-    solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], limb, hand.target[frames], hand.pole[frames],
-                        end_rotation=hand.rotation[frames], end_offset=offset, helpers=(collar,), rotation_weight=0.04)
+    target = hand.target[frames]
+    if hand.away is not None:  # approach and leave along the surface's normal, not through the object
+        target = target + (APPROACH * (1.0 - weight[frames]))[:, None] * hand.away[frames]
+    if hand.rotation is None:  # fingers on along the arm: from the shoulder to the target, along the surface
+        _, joints = fk(subject.skeleton, pose[frames], pelvis[frames])
+        reach = target - joints[:, limb.root]
+        normal = hand.away[frames]
+        along = reach - np.sum(reach * normal, axis=-1, keepdims=True) * normal
+        rotation = palm_rotation(hand.side, along, normal)
+    else:
+        rotation = hand.rotation[frames]
+    solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], limb, target, hand.pole[frames],
+                        end_rotation=rotation, end_offset=offset, helpers=(collar,), rotation_weight=0.04,
+                        smooth_frames=smooth_frames)
     joints = [collar, limb.root, limb.mid, limb.end]
     out = pose.copy()
     w = weight[frames]
     out[frames[:, None], joints] = slerp(pose[frames][:, joints], solved[:, joints], np.repeat(w[:, None], 4, axis=1))
-    return out
+    return clip_to_limits(subject.skeleton, out, joints)  # a blend of two poses within the limits may leave them

@@ -210,8 +210,8 @@ def table(name: str, size: tuple[float, float, float], top_thickness: float = 0.
     spots = {
         "grip_left": Spot((0.0, w / 2, h - t / 2), Y),
         "grip_right": Spot((0.0, -w / 2, h - t / 2), -Y),
-        "push_left": Spot((-d / 2, w / 4, h - t / 2), -X),
-        "push_right": Spot((-d / 2, -w / 4, h - t / 2), -X),
+        "push_left": Spot((-d / 2 + 0.06, w / 4, h), Z),  # palms on the top, behind the near edge
+        "push_right": Spot((-d / 2 + 0.06, -w / 4, h), Z),
         "lean_left": Spot((-d / 2 + 0.08, w / 4, h), Z),
         "lean_right": Spot((-d / 2 + 0.08, -w / 4, h), Z),
         "top": Spot((0.0, 0.0, h), Z),

@@ -142,7 +142,7 @@ def foot_rotation(yaw: np.ndarray, pitch: np.ndarray | float = 0.0) -> np.ndarra
 
 def place_feet(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, ankle: np.ndarray, yaw: np.ndarray,
                heel_rise: float = np.deg2rad(45.0), toe_lift: float = np.deg2rad(25.0),
-               max_dorsiflexion: float = np.deg2rad(15.0)) -> np.ndarray:
+               max_dorsiflexion: float = np.deg2rad(15.0), smooth_frames: float = 0.0) -> np.ndarray:
     """``pose`` with both legs put on ankle targets (T, 2, 3), feet flat facing ``yaw`` (T, 2).
 
     Where a flat foot is out of reach, it rolls: about the ball of the foot (the heel rises, up to
@@ -170,7 +170,8 @@ def place_feet(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, ankle: np
         for attempt in range(3):  # as reached, then twice more with the heel up where the ankle runs out
             rot = foot_rotation(yaw[:, k], pitch)
             target = pivot_world - np.einsum("tij,tj->ti", rot, pivot)
-            out = solve_limb(skeleton, out, pelvis, limb, target, pole, end_rotation=rot, rotation_weight=1.0)
+            out = solve_limb(skeleton, out, pelvis, limb, target, pole, end_rotation=rot, rotation_weight=1.0,
+                             smooth_frames=smooth_frames if attempt == 2 else 0.0)
             if attempt == 2:
                 break
             g_rot, _ = fk(skeleton, out, pelvis)

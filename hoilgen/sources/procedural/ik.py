@@ -26,6 +26,8 @@ from hoilgen.body.pose import (
     joint_limits,
     kinematic_levels,
     matrix_to_axis_angle,
+    matrix_to_quaternion,
+    quaternion_to_axis_angle,
 )
 
 UPRIGHT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -245,6 +247,7 @@ def solve_limb(
     iterations: int = 6,
     helpers: Sequence[int] = (),
     rotation_weight: float = 0.01,
+    smooth_frames: float = 0.0,
 ) -> np.ndarray:
     """``rotvec`` (T, 24, 3) with ``limb`` posed so that its end point reaches ``target`` (T, 3).
 
@@ -254,6 +257,12 @@ def solve_limb(
     limits allow (the polish weighs 1 rad of it like ``sqrt(rotation_weight)`` metres of
     position). ``helpers`` are joints above the limb the final polish may also turn (a collar,
     to reach a little further). Every joint stays within its anatomical limits.
+
+    Frames are solved independently, so where limits clip differently from one frame to the
+    next a solution can jump; with ``smooth_frames`` (a Gaussian's sigma, in frames) the limb's
+    rotations are then smoothed in time and polished again from there (a frame the polish turns
+    more than 0.15 rad away keeps the smoothed rotations), which keeps neighbouring frames on one
+    branch.
     """
     rotvec = np.array(rotvec, dtype=np.float64).reshape(-1, 24, 3)
     root = np.asarray(root, dtype=np.float64).reshape(-1, 3)
@@ -280,7 +289,29 @@ def solve_limb(
         rotvec[:, limb.end] = matrix_to_axis_angle(local_end)
         rotvec = clip_to_limits(skeleton, rotvec, (limb.end,))
     effector = Effector(limb.end, offset, target, rotation=end_rotation, rotation_weight=rotation_weight)
-    return polish(skeleton, rotvec, root, (*helpers, limb.root, limb.mid, limb.end), [effector], iterations=iterations)
+    joints = (*helpers, limb.root, limb.mid, limb.end)
+    rotvec = polish(skeleton, rotvec, root, joints, [effector], iterations=iterations)
+    if smooth_frames >= 0.5 and len(rotvec) > 3:
+        smoothed = rotvec.copy()
+        smoothed[:, list(joints)] = smooth_rotations(rotvec[:, list(joints)], smooth_frames)
+        smoothed = clip_to_limits(skeleton, smoothed, joints)
+        rotvec = polish(skeleton, smoothed, root, joints, [effector], iterations=max(2, iterations // 2), damping=1e-2)
+        # a frame the polish took to another branch keeps the smoothed rotations instead
+        turn = np.linalg.norm(rotvec[:, list(joints)] - smoothed[:, list(joints)], axis=-1).max(axis=1)
+        rotvec[turn > 0.15] = smoothed[turn > 0.15]
+    return rotvec
+
+
+def smooth_rotations(rotvec: np.ndarray, sigma: float) -> np.ndarray:
+    """Rotation vectors (T, K, 3) smoothed in time: unit quaternions kept on one hemisphere from
+    frame to frame, Gaussian-filtered (``sigma`` frames), renormalised."""
+    from scipy.ndimage import gaussian_filter1d
+
+    q = matrix_to_quaternion(axis_angle_to_matrix(rotvec))
+    same = np.sum(q[1:] * q[:-1], axis=-1) >= 0
+    sign = np.concatenate([np.ones((1,) + same.shape[1:]), np.cumprod(np.where(same, 1.0, -1.0), axis=0)])
+    q = gaussian_filter1d(q * sign[..., None], sigma, axis=0, mode="nearest")
+    return quaternion_to_axis_angle(q / np.linalg.norm(q, axis=-1, keepdims=True))
 
 
 def reach_error(skeleton: Skeleton, rotvec: np.ndarray, root: np.ndarray, effector: Effector) -> np.ndarray:

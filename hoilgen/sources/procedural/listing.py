@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 from hoilgen.sources.procedural.actions import DESCRIPTIONS
 from hoilgen.sources.procedural.profiles import MIX_RATIOS, PROFILES
+from hoilgen.sources.registry import DATASETS, reader_class
 
 
 @dataclass(frozen=True)
@@ -24,35 +25,33 @@ class DatasetInfo:
     actions: tuple[str, ...]
     notes: str
     root_layout: str | None  # what --root must hold; None: procedural only
+    procedural: bool = True  # False: only the user's release can be rendered (--root required)
 
 
 def root_layout(name: str) -> str | None:
     """The reader's description of the release folder ``--root`` names (None: no reader)."""
-    if name == "behave":
-        from hoilgen.sources.behave import ROOT_LAYOUT
-    elif name == "chairs":
-        from hoilgen.sources.chairs import ROOT_LAYOUT
-    elif name == "hodome":
-        from hoilgen.sources.hodome import ROOT_LAYOUT
-    elif name == "omomo":
-        from hoilgen.sources.omomo import ROOT_LAYOUT
-    elif name == "intercap":
-        from hoilgen.sources.intercap import ROOT_LAYOUT
-    else:
-        return None
-    return ROOT_LAYOUT
+    reader = reader_class(name)
+    return None if reader is None else reader.root_layout
+
+
+def _profile_info(profile) -> DatasetInfo:
+    return DatasetInfo(
+        name=profile.name, title=profile.title, family=profile.family, fps=profile.fps,
+        subjects=len(profile.subjects), females=profile.subjects.count("female"), objects=tuple(profile.objects),
+        actions=profile.actions, notes=profile.notes, root_layout=root_layout(profile.name),
+    )
 
 
 def dataset_infos() -> list[DatasetInfo]:
-    """Every dataset name in the documented order, the mixture last."""
-    infos = [
-        DatasetInfo(
-            name=p.name, title=p.title, family=p.family, fps=p.fps, subjects=len(p.subjects),
-            females=p.subjects.count("female"), objects=tuple(p.objects), actions=p.actions, notes=p.notes,
-            root_layout=root_layout(p.name),
-        )
-        for p in PROFILES.values()
-    ]
+    """Every dataset name in the documented order (``registry.dataset_names``), the mixture last."""
+    infos = [_profile_info(p) for p in PROFILES.values() if p.name in DATASETS]
+    infos.append(DatasetInfo(
+        name="amass", title="AMASS motion capture (human motion without objects; release only)",
+        family="smplh", fps=30.0, subjects=0, females=0, objects=(), actions=(),
+        notes="resampled to 30 fps by default (quaternion slerp)", root_layout=root_layout("amass"),
+        procedural=False,
+    ))
+    infos += [_profile_info(p) for p in PROFILES.values() if p.name not in DATASETS]
     mix = " : ".join(f"{name} {ratio}" for name, ratio in MIX_RATIOS.items())
     infos.append(DatasetInfo(
         name="mix", title=f"the paper's pre-training mixture, sequences interleaved {mix}", family="mixed",
@@ -70,12 +69,16 @@ def format_datasets(infos: list[DatasetInfo], detail: bool = False) -> str:
     lines: list[str] = []
     for info in infos:
         lines.append(f"{info.name}: {info.title}")
-        lines.append(f"  frames:   {info.fps:g} fps; body: open SMPL-family body (release: {info.family}); "
-                     f"{info.subjects} subjects ({info.females} female)")
+        if info.procedural:
+            lines.append(f"  frames:   {info.fps:g} fps; body: open SMPL-family body (release: {info.family}); "
+                         f"{info.subjects} subjects ({info.females} female)")
+        else:
+            lines.append(f"  frames:   {info.fps:g} fps; body: your {info.family} files or the open body")
         if info.objects:
             shown = info.objects if detail or len(info.objects) <= 12 else info.objects[:12] + ("...",)
             lines.append(f"  objects:  {len(info.objects)}: {', '.join(shown)}")
-        lines.append(f"  actions:  {', '.join(info.actions)}")
+        if info.actions:
+            lines.append(f"  actions:  {', '.join(info.actions)}")
         if detail:
             for action in info.actions:
                 lines.append(f"    {action}: {DESCRIPTIONS[action]}")
@@ -88,5 +91,5 @@ def format_datasets(infos: list[DatasetInfo], detail: bool = False) -> str:
             lines.extend(f"    {row}" for row in info.root_layout.rstrip().splitlines())
         else:
             lines.append("  --root:   the release folder (hoilgen datasets --detail shows its layout); "
-                         "without it: procedural")
+                         + ("without it: procedural" if info.procedural else "required"))
     return "\n".join(lines)

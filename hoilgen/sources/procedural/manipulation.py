@@ -11,20 +11,24 @@ inverse kinematics, so contact comes from the geometry. Phases ease into each ot
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from hoilgen.objects import ObjectAsset, rotation_about
 from hoilgen.sources.procedural.compose import FeetPlan, HandPlan, Intent, Motion, Plan, realise
 from hoilgen.sources.procedural.gait import foot_rotation, plan_feet
 from hoilgen.sources.procedural.gait import step_length as gait_step
-from hoilgen.sources.procedural.locomotion import standing_pelvis, stroll
-from hoilgen.sources.procedural.motion import ease, forward_of, keyframes, left_of, smooth, timeline, wander
+from hoilgen.sources.procedural.locomotion import standing_pelvis
+from hoilgen.sources.procedural.motion import ease, forward_of, keyframes, left_of, timeline, wander
 from hoilgen.sources.procedural.staging import (
-    UP, Crouch, Setting, crouch, elbow_pole, grip_on, lerp, on_ground, palm_on, place_spot_at, pose_matrix, spot_world, walk_path,
+    UP, Crouch, Setting, crouch, elbow_pole, grip_on, lerp, on_ground, palm_on, pose_matrix, spot_world, walk_path,
 )
 from hoilgen.sources.procedural.subject import Subject
 
 SIDES = (("left", 1.0), ("right", -1.0))
+LIFT_MIN_GRIP = 0.06  # m: grips lower than this put the hands on the floor
+PUSH_MIN_HEIGHT = 0.44  # m: lower than this, a body cannot push while it walks (hips run out of flexion)
 
 
 def _upright(asset: ObjectAsset) -> float:
@@ -60,12 +64,13 @@ def hold_pose(subject: Subject, asset: ObjectAsset, pelvis: np.ndarray, heading:
 
 def two_hands(asset: ObjectAsset, obj: np.ndarray, heading: np.ndarray, weight: np.ndarray,
               spots: tuple[str, str] = ("grip_left", "grip_right"), fingers: np.ndarray | None = None) -> list[HandPlan]:
-    """Both palms flat on two spots (left hand on the first), fingers forward by default."""
+    """Both palms flat on two spots (left hand on the first); the fingers along ``fingers``, by
+    default on along each arm."""
     hands = []
     for (side, _), name in zip(SIDES, spots):
         pos, normal, _ = spot_world(asset, name, obj)
-        prefer = forward_of(heading) - 0.3 * UP if fingers is None else fingers
-        hands.append(palm_on(side, pos, normal, _surface_fingers(normal, prefer), weight, elbow_pole(heading, side)))
+        along = None if fingers is None else _surface_fingers(normal, fingers)
+        hands.append(palm_on(side, pos, normal, along, weight, elbow_pole(heading, side)))
     return hands
 
 
@@ -85,7 +90,9 @@ def _ground_grab(setting: Setting, heading: float, path_xy: np.ndarray) -> tuple
     near, far = float(np.min(verts @ fwd)), float(np.max(verts @ fwd))
     grips = 0.5 * (asset.spots["grip_left"].position + asset.spots["grip_right"].position)
     grip_ahead = float((turn @ grips) @ fwd)
-    top = float(asset.template.vertices[:, 2].max())
+    ahead = verts @ fwd
+    near_half = ahead <= near + 0.6 * (far - near)  # what the head could come over (a chair's back is beyond)
+    top = float(asset.template.vertices[near_half, 2].max())
     gap = subject.toe_reach + float(setting.rng.uniform(0.02, 0.06))
     for _ in range(3):  # the crouch moves the knees; the object then moves clear of them
         offset = gap - near
@@ -144,7 +151,8 @@ def carry(setting: Setting) -> Motion:
     """Carrying an object in both hands in front of the body while walking (reach-grasp-carry:
     half of the sequences start by lifting it from the ground)."""
     rng, subject, asset, n, fps = setting.rng, setting.subject, setting.asset, setting.n_frames, setting.fps
-    pick_up = rng.random() < 0.5
+    grips_low = min(asset.spots["grip_left"].position[2], asset.spots["grip_right"].position[2])
+    pick_up = rng.random() < 0.5 and grips_low >= LIFT_MIN_GRIP  # flat things are not picked off the floor
     lift_time = float(rng.uniform(2.4, 3.0)) if pick_up else 0.0
     heading0 = float(rng.uniform(-np.pi, np.pi))
     speed = float(rng.uniform(0.7, 1.2))
@@ -196,9 +204,10 @@ def overhead(setting: Setting) -> Motion:
     lifted[:, :3, 3] -= np.einsum("tij,j->ti", lifted[:, :3, :3], [centre[0], centre[1], 0.0])
     obj = chest.copy()  # up and over: the object passes in front of the face, not through it
     obj[:, :3, 3] = lerp(chest[:, :3, 3], lifted[:, :3, 3], up) + (0.25 * np.sin(np.pi * up))[:, None] * forward_of(heading)
-    hands = two_hands(asset, obj, heading, np.ones(n), fingers=forward_of(heading) + 1.5 * UP * up[:, None])
-    for hand, (side, sign) in zip(hands, SIDES):  # elbows go out and forward as the arms rise
-        object.__setattr__(hand, "pole", elbow_pole(heading, side, down=0.6 * (1 - up[:, None]) - 0.2, back=0.4 - 0.6 * up[:, None]))
+    hands = [  # the elbows go out and forward as the arms rise
+        replace(hand, pole=elbow_pole(heading, side, down=0.6 * (1 - up[:, None]) - 0.2, back=0.4 - 0.6 * up[:, None]))
+        for hand, (side, _) in zip(two_hands(asset, obj, heading, np.ones(n), fingers=forward_of(heading) + 1.5 * UP * up[:, None]), SIDES)
+    ]
     plan = Plan(fps=fps, heading=heading, path=path, pelvis=pelvis, gait=gait, spine_flex=-0.08 * up,
                 head_pitch=0.1 - 0.35 * up, hands=hands, object_pose=obj, step_width=0.22,
                 intents=_intents(("grip_left", "grip_right"), np.ones(n, dtype=bool)))
@@ -206,12 +215,12 @@ def overhead(setting: Setting) -> Motion:
 
 
 def reach_ahead(subject: Subject, height: float, max_flex: float = np.deg2rad(100.0),
-                nearest: float = 0.35) -> tuple[float, Crouch]:
+                nearest: float = 0.35, max_hip_flex: float = np.deg2rad(115.0)) -> tuple[float, Crouch]:
     """How far ahead of the ankles the hands go when pushing or leaning at ``height`` (at least
     ``nearest``), and the posture: of the reaches the body makes without bending past
-    ``max_flex``, the one with the least knee bend (a body walking while it pushes stoops
-    rather than squats), and of those the furthest (arms out in front)."""
-    options = [(f, crouch(subject, height, f)) for f in np.linspace(nearest, nearest + 0.5, 11)]
+    ``max_flex`` (nor flexing the hips past ``max_hip_flex``), the one with the least knee bend
+    (a body walking while it pushes stoops rather than squats), and of those the furthest."""
+    options = [(f, crouch(subject, height, f, max_hip_flex=max_hip_flex)) for f in np.linspace(nearest, nearest + 0.5, 11)]
     good = [(f, c) for f, c in options if c.gap <= 0.02 and c.pitch + c.spine <= max_flex]
     if not good:
         return min(options, key=lambda fc: abs(fc[1].gap))
@@ -228,13 +237,14 @@ def _slide(setting: Setting, backwards: bool) -> Motion:
     heading0 = float(rng.uniform(-np.pi, np.pi))
     path, heading, _ = walk_path(setting, heading0 + (np.pi if backwards else 0.0), speed, start, stop,
                                  float(rng.uniform(-0.2, 0.2)), backwards=backwards)
-    gait = plan_feet(subject, path, heading, fps, step_width=0.2, step_scale=0.7)
+    gait = plan_feet(subject, path, heading, fps, step_width=0.2, step_scale=0.6)
     spots = ("push_left", "push_right")
     spot = 0.5 * (asset.spots[spots[0]].position + asset.spots[spots[1]].position)
     near_face = float(asset.template.vertices[:, 0].min())
     # the leading toes (half a short step plus the foot ahead of the ankle) stay clear of the object
-    toes = 0.5 * 0.7 * float(gait_step(np.array(speed), subject.leg_length)) + float(subject.ball["left"][2]) + 0.08
-    ahead, posture = reach_ahead(subject, float(spot[2]), nearest=toes + float(spot[0]) - near_face)
+    toes = 0.5 * 0.6 * float(gait_step(np.array(speed), subject.leg_length)) + float(subject.ball["left"][2]) + 0.08
+    ahead, posture = reach_ahead(subject, float(spot[2]), nearest=toes + float(spot[0]) - near_face,
+                                 max_hip_flex=np.deg2rad(100.0))  # room for the leading leg's step
     t = setting.t
     reach = ease((t - 0.2) / 0.6) * (1.0 - ease((t - (duration - 0.7)) / 0.6))
     fwd = forward_of(heading)
@@ -449,8 +459,6 @@ def swing(setting: Setting) -> Motion:
 def drink(setting: Setting) -> Motion:
     """Drinking from a bottle or cup: raised from waist height to the mouth, tipped, lowered."""
     rng, subject, asset, n, fps = setting.rng, setting.subject, setting.asset, setting.n_frames, setting.fps
-    t = setting.t
-    duration = n / fps
     heading = np.full(n, float(rng.uniform(-np.pi, np.pi))) + wander(rng, n, fps, 3.0, 0.05)
     path = np.zeros((n, 2))
     gait = plan_feet(subject, path, heading, fps)

@@ -59,12 +59,19 @@ class Timeline:
         return np.where(self.phase > i, 1.0, np.where(self.phase == i, ease(self.progress), 0.0))
 
 
-def timeline(phases: Sequence[tuple[str, float]], n_frames: int, fps: float) -> Timeline:
-    """Phases of the given relative durations, scaled to fill ``n_frames`` frames at ``fps``."""
+def timeline(phases: Sequence[tuple[str, float | None]], n_frames: int, fps: float) -> Timeline:
+    """Phases over ``n_frames`` frames at ``fps``: durations in seconds, with the phases given
+    ``None`` sharing what is left of the sequence. Without any ``None`` (or when the fixed phases
+    do not fit) the durations are scaled to fill the sequence."""
     names = tuple(n for n, _ in phases)
-    weights = np.array([max(float(d), 0.0) for _, d in phases])
     total = (n_frames - 1) / fps if n_frames > 1 else 1.0 / fps
-    durations = weights / weights.sum() * total
+    fixed = np.array([0.0 if d is None else max(float(d), 0.0) for _, d in phases])
+    free = np.array([d is None for _, d in phases])
+    if free.any() and fixed.sum() < total:
+        durations = np.where(free, (total - fixed.sum()) / free.sum(), fixed)
+    else:
+        weights = np.where(free, 1.0, fixed)
+        durations = weights / weights.sum() * total
     starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
     t = np.arange(n_frames) / fps
     phase = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(names) - 1)

@@ -48,6 +48,7 @@ class PostureTable:
     shoulder: np.ndarray
     head: np.ndarray
     knee: np.ndarray
+    hip_flex: np.ndarray
     reach: float
 
 
@@ -76,18 +77,22 @@ def posture_table(skeleton: Skeleton, stand_height: float, sole_drop: float, pal
     mass_x = 0.45 * hip_x + 0.35 * 0.5 * (hip_x + shoulder[:, 0]) + 0.2 * knee_x
     ok = (span <= 0.985 * (thigh + shin)) & (shin_lean <= np.deg2rad(MAX_SHIN_LEAN)) & (hip_flex <= np.deg2rad(115.0))
     ok &= np.abs(mass_x - 0.05) <= 0.13
-    return PostureTable(drop[ok], back[ok], pitch[ok], spine[ok], shoulder[ok], head[ok], knee_x[ok], 0.8 * palm_reach)
+    return PostureTable(drop[ok], back[ok], pitch[ok], spine[ok], shoulder[ok], head[ok], knee_x[ok], hip_flex[ok],
+                        0.8 * palm_reach)
 
 
-def reach(table: PostureTable, height: float, forward: float, clear: tuple[float, float, float] | None = None) -> Crouch:
+def reach(table: PostureTable, height: float, forward: float, clear: tuple[float, float, float] | None = None,
+          max_hip_flex: float = np.deg2rad(115.0)) -> Crouch:
     """The posture for reaching a point ``height`` above the ground, ``forward`` ahead of the ankles.
 
     ``clear`` (near x, far x, top z) is an object standing ahead: postures that put the head
-    (with a head's radius, 12 cm) inside or on top of it are left out.
+    (with a head's radius, 12 cm) inside or on top of it are left out. ``max_hip_flex`` leaves
+    room for stepping (a leg swung forward flexes the hip further).
     """
     gap = np.hypot(forward - table.shoulder[:, 0], height - table.shoulder[:, 1]) - table.reach
     flex = table.pitch + table.spine
     cost = gap**2 + 0.004 * flex**2 + 0.01 * table.drop**2 + 0.005 * table.back**2
+    cost = np.where(table.hip_flex <= max_hip_flex, cost, np.inf)
     if clear is not None:
         near, far, top = clear
         over = (table.head[:, 0] > near - 0.12) & (table.head[:, 0] < far + 0.12) & (table.head[:, 1] < top + 0.12)

@@ -25,9 +25,9 @@ X, Y, Z = np.eye(3)
 def box_spots(depth: float, width: float, height: float) -> dict[str, Spot]:
     """Grip, push and top spots of a box-shaped object resting on z = 0 (the user at -x)."""
     grip_x = -depth / 2 + min(depth / 2, 0.12)  # hands on the sides, towards the near edge
-    if height >= 0.6:  # tall: palms on the upper near face
-        push = ((-depth / 2, 0.85 * height), (-1.0, 0.0, 0.0))
-    else:  # low: palms flat on the top, just behind the near edge, pressing forward and down
+    if height >= 1.0:  # taller than a hip: palms on the near face, at chest height
+        push = ((-depth / 2, min(0.85 * height, 1.25)), (-1.0, 0.0, 0.0))
+    else:  # palms flat on the top, just behind the near edge, pressing forward and down
         push = ((-depth / 2 + 0.06, height), (0.0, 0.0, 1.0))
     (px, pz), normal = push
     return {
@@ -211,8 +211,8 @@ def open_bin(name: str, top_diameter: float, bottom_diameter: float, height: flo
     spots = {
         "grip_left": Spot((0.0, rt - 0.005, rim), Y),
         "grip_right": Spot((0.0, -rt + 0.005, rim), -Y),
-        "push_left": Spot((-rt * 0.95, rt * 0.3, height * 0.75), (-1.0, 0.3, 0.0)),
-        "push_right": Spot((-rt * 0.95, -rt * 0.3, height * 0.75), (-1.0, -0.3, 0.0)),
+        "push_left": Spot((-rt * 0.9, rt * 0.35, height - 0.03), (-0.9, 0.35, 0.0)),
+        "push_right": Spot((-rt * 0.9, -rt * 0.35, height - 0.03), (-0.9, -0.35, 0.0)),
         "top": Spot((0.0, 0.0, height), Z),
     }
     size = (top_diameter, top_diameter, height)

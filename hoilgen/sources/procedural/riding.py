@@ -18,7 +18,7 @@ from hoilgen.sources.procedural.compose import FeetPlan, Intent, Motion, Plan, r
 from hoilgen.sources.procedural.gait import foot_rotation, reachable_height
 from hoilgen.sources.procedural.ik import clip_to_limits, fk
 from hoilgen.sources.procedural.motion import ease, forward_of, left_of, root_rotvec, set_spine, smooth, wander
-from hoilgen.sources.procedural.staging import UP, Setting, elbow_pole, grip_on, pose_matrix, spot_world, walk_path
+from hoilgen.sources.procedural.staging import UP, Setting, grip_on, pose_matrix, spot_world, walk_path
 from hoilgen.sources.procedural.subject import Subject
 from hoilgen.sources.procedural.vehicles import BicycleDesign, bicycle_part_poses
 

@@ -57,7 +57,9 @@ def _sit(setting: Setting, recline: bool = False, swivel: bool = False) -> Motio
     articulated = bool(asset.template.part_names) and design is not None
     approach = rng.random() < 0.5 and duration >= 6.0
     stand_up = rng.random() < 0.5 and duration >= (8.0 if approach else 6.0)
-    phases = ([("approach", 1.6), ("turn", 1.1)] if approach else []) + [("stand", 0.4), ("descend", 1.4), ("seated", 2.5)]
+    walk_in = float(rng.uniform(1.0, 1.4))  # metres walked up to the seat
+    phases = ([("approach", walk_in / 0.75), ("turn", 1.1)] if approach else []) + [
+        ("stand", 0.4), ("descend", 1.4), ("seated", None)]
     if stand_up:
         phases += [("rise", 1.3), ("up", 0.4)]
     tl = timeline(phases, n, fps)
@@ -89,7 +91,7 @@ def _sit(setting: Setting, recline: bool = False, swivel: bool = False) -> Motio
     stand_spot = seat[:, :2] + ahead * fwd[:, :2]
     if approach:
         walk_w = ease(tl.progress * (tl.phase == 0) + (tl.phase > 0))
-        start = stand_spot[0] + float(rng.uniform(1.0, 1.4)) * fwd[0, :2]
+        start = stand_spot[0] + walk_in * fwd[0, :2]
         path = start + walk_w[:, None] * (stand_spot - start)
         turn_w = tl.ramp("turn")
         heading = heading + np.pi * (1.0 - turn_w) * float(rng.choice([-1.0, 1.0]))
@@ -117,7 +119,7 @@ def _sit(setting: Setting, recline: bool = False, swivel: bool = False) -> Motio
         intents.append(Intent("back", "backrest", settled & (lean > 0.9 * lean.max())))
     if "armrest_left" in asset.spots and rng.random() < 0.7:
         rest_w = np.clip(seated_w, 0.0, 1.0) ** 3 * (1.0 - transition)
-        for side, sign in (("left", 1.0), ("right", -1.0)):
+        for side in ("left", "right"):
             pos, normal, _ = spot_world(asset, f"armrest_{side}", obj, parts)
             hand = palm_on(side, pos + 0.02 * fwd, normal, fwd, rest_w, elbow_pole(heading, side, out=0.6, back=1.0))
             hands.append(hand)

@@ -10,11 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hoilgen.objects import ObjectAsset, Spot, spot_pose
-from hoilgen.sources.frame import ObjectState
-from hoilgen.sources.procedural.compose import HandPlan, hand_rotation
+from hoilgen.objects import ObjectAsset, Spot
+from hoilgen.sources.procedural.compose import HandPlan, hand_rotation, palm_rotation
 from hoilgen.sources.procedural.postures import Crouch, reach
-from hoilgen.sources.procedural.motion import ease, forward_of, left_of, smooth, yaw_matrix
+from hoilgen.sources.procedural.motion import ease, forward_of, left_of, yaw_matrix
 from hoilgen.sources.procedural.subject import Subject
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -49,23 +48,22 @@ def pose_matrix(position: np.ndarray, yaw: np.ndarray, tilt: np.ndarray | None =
 
 def spot_world(asset: ObjectAsset, name: str, object_pose: np.ndarray,
                part_poses: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """World position, outward normal and axis (each (T, 3); axis None for flat spots) of a spot."""
+    """World position, outward normal and axis (each (T, 3); axis None for flat spots) of a spot:
+    moved by its part's pose (articulated objects), then by the object's pose."""
     spot: Spot = asset.spots[name]
     n = len(object_pose)
-    pos, nrm, axis = np.zeros((n, 3)), np.zeros((n, 3)), None if spot.axis is None else np.zeros((n, 3))
-    if spot.part is None or part_poses is None:
-        rot = object_pose[:, :3, :3]
-        pos = np.einsum("tij,j->ti", rot, spot.position) + object_pose[:, :3, 3]
-        nrm = np.einsum("tij,j->ti", rot, spot.normal)
-        if axis is not None:
-            axis = np.einsum("tij,j->ti", rot, spot.axis)
-        return pos, nrm, axis
-    for i in range(n):  # articulated spots: one 4x4 chain per frame
-        p, q, a = spot_pose(spot, ObjectState(asset.name, object_pose[i], part_poses[i]))
-        pos[i], nrm[i] = p, q
-        if axis is not None:
-            axis[i] = a
-    return pos, nrm, axis
+    pos = np.broadcast_to(spot.position, (n, 3))
+    nrm = np.broadcast_to(spot.normal, (n, 3))
+    axis = None if spot.axis is None else np.broadcast_to(spot.axis, (n, 3))
+    if spot.part is not None and part_poses is not None:
+        part = part_poses[:, spot.part]
+        pos = np.einsum("tij,tj->ti", part[:, :3, :3], pos) + part[:, :3, 3]
+        nrm = np.einsum("tij,tj->ti", part[:, :3, :3], nrm)
+        axis = None if axis is None else np.einsum("tij,tj->ti", part[:, :3, :3], axis)
+    rot = object_pose[:, :3, :3]
+    pos = np.einsum("tij,tj->ti", rot, pos) + object_pose[:, :3, 3]
+    nrm = np.einsum("tij,tj->ti", rot, nrm)
+    return pos, nrm, None if axis is None else np.einsum("tij,tj->ti", rot, axis)
 
 
 def place_spot_at(asset: ObjectAsset, name: str, target: np.ndarray, yaw: np.ndarray,
@@ -111,21 +109,14 @@ def lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return a + (b - a) * w
 
 
-THUMB_ROLL = np.deg2rad(20.0)  # a flat hand rolls its thumb side up: the thumb hangs below the palm
-
-
-def palm_on(side: str, position: np.ndarray, normal: np.ndarray, fingers: np.ndarray, weight: np.ndarray,
+def palm_on(side: str, position: np.ndarray, normal: np.ndarray, fingers: np.ndarray | None, weight: np.ndarray,
             pole: np.ndarray) -> HandPlan:
     """A flat hand pressed on a surface: palm centre at ``position``, palm facing into the surface
-    (against its outward ``normal``), fingers along ``fingers`` (made square to the normal), the
-    hand rolled by :data:`THUMB_ROLL` so the thumb's side lifts off the surface."""
-    palm = -np.asarray(normal, dtype=np.float64)
-    fingers = np.asarray(fingers, dtype=np.float64)
-    thumb = np.cross(fingers, palm) * (-1.0 if side == "left" else 1.0)
-    thumb /= np.maximum(np.linalg.norm(thumb, axis=-1, keepdims=True), 1e-12)
-    rolled = np.cos(THUMB_ROLL) * palm + np.sin(THUMB_ROLL) * thumb
-    rotation = hand_rotation(side, fingers, rolled)
-    return HandPlan(side, position, rotation, weight, grip=False, pole=pole)
+    (against its outward ``normal``), fingers along ``fingers`` (made square to the normal; None:
+    on along the arm, see :func:`~compose.realise`)."""
+    normal = np.broadcast_to(np.asarray(normal, dtype=np.float64), np.shape(position))
+    rotation = None if fingers is None else palm_rotation(side, np.asarray(fingers, dtype=np.float64), normal)
+    return HandPlan(side, position, rotation, weight, grip=False, pole=pole, away=normal)
 
 
 def grip_on(side: str, bar: np.ndarray, thumb: np.ndarray, palm_normal: np.ndarray, weight: np.ndarray,
@@ -138,7 +129,8 @@ def grip_on(side: str, bar: np.ndarray, thumb: np.ndarray, palm_normal: np.ndarr
     palm_normal = np.asarray(palm_normal, dtype=np.float64)
     fingers = np.cross(thumb, palm_normal) if side == "left" else np.cross(palm_normal, thumb)
     rotation = hand_rotation(side, fingers, palm_normal)
-    return HandPlan(side, bar, rotation, weight, grip=True, pole=pole)
+    away = -palm_normal / np.maximum(np.linalg.norm(palm_normal, axis=-1, keepdims=True), 1e-12)
+    return HandPlan(side, bar, rotation, weight, grip=True, pole=pole, away=np.broadcast_to(away, np.shape(bar)))
 
 
 def elbow_pole(heading: np.ndarray, side: str, out: float = 1.0, down: float = 0.6, back: float = 0.4) -> np.ndarray:
@@ -148,12 +140,9 @@ def elbow_pole(heading: np.ndarray, side: str, out: float = 1.0, down: float = 0
 
 
 def crouch(subject: Subject, reach_height: float, reach_forward: float,
-           clear: tuple[float, float, float] | None = None) -> Crouch:
+           clear: tuple[float, float, float] | None = None, max_hip_flex: float = np.deg2rad(115.0)) -> Crouch:
     """Posture for reaching a point with both hands (see :mod:`~procedural.postures`); ``clear``
-    (near x, far x, top z, ahead of the ankles) is an object the head must stay out of."""
-    return reach(subject.postures, reach_height, reach_forward, clear)
+    (near x, far x, top z, ahead of the ankles) is an object the head must stay out of;
+    ``max_hip_flex`` leaves room for stepping."""
+    return reach(subject.postures, reach_height, reach_forward, clear, max_hip_flex)
 
-
-def smooth_heading(heading: np.ndarray, fps: float, seconds: float = 0.15) -> np.ndarray:
-    """Headings (T,) unwrapped and smoothed over ``seconds``."""
-    return smooth(np.unwrap(heading), seconds * fps)
