@@ -116,7 +116,9 @@ def render_command(
     dataset: str = typer.Option(..., "--dataset", help="behave, chairs, hodome, omomo, intercap; road, mix (procedural)"),
     out: Path = typer.Option(..., "--out", help="folder for the shards (shard-00000.zarr, ...)"),
     frames: int = typer.Option(1000, "--frames", help="source frames to render (skipped ones are not replaced)"),
-    beams: int = typer.Option(None, "--beams", help="uniform beams over -25..+3 deg (default 64; or --sensor)"),
+    beams: int = typer.Option(None, "--beams", help="uniform beams over --vfov (default 64; or --sensor)"),
+    vfov: str = typer.Option("-25,3", "--vfov", help="LO,HI: vertical field of view of --beams, deg"),
+    azimuth_step: float = typer.Option(360.0 / 2650, "--azimuth-step", help="azimuth step of --beams, deg"),
     sensor: str = typer.Option(None, "--sensor", help="sensor preset name or .toml file (see hoilgen sensors)"),
     seed: int = typer.Option(0, "--seed", help="global seed: same seed, same bytes"),
     shard_size: int = typer.Option(500, "--shard-size", help="source frames per shard"),
@@ -133,6 +135,9 @@ def render_command(
     min_points: int = typer.Option(10, "--min-points", help="skip frames whose human gets fewer points"),
     root: str = typer.Option(None, "--root", help="dataset release folder (default: procedural source)"),
     body_model: str = typer.Option("open", "--body-model", help="with --root: 'open' or a folder of SMPL-family files"),
+    subjects: str = typer.Option(None, "--subjects", help="with --root: comma-separated subject ids or patterns"),
+    sequences: str = typer.Option(None, "--sequences", help="with --root: comma-separated sequence ids or patterns"),
+    every: int = typer.Option(None, "--every", help="with --root: keep every K-th frame of each sequence"),
 ) -> None:
     """Render labelled LiDAR frames of people with objects into Zarr shards."""
     import os
@@ -142,13 +147,15 @@ def render_command(
     from tqdm import tqdm
 
     from hoilgen.render import RenderConfig
-    from hoilgen.workers import RunOptions, parse_part, parse_span, run_render
+    from hoilgen.sources.registry import reader_options
+    from hoilgen.workers import RunOptions, parse_pair, parse_part, parse_span, run_render
 
     config = RenderConfig(
         dataset=dataset, frames=frames, beams=beams, sensor=sensor, seed=seed, shard_size=shard_size,
         range_min=range_min, range_max=range_max, sensor_height=parse_span(sensor_height, "--sensor-height"),
         object_prob=object_prob, wall_prob=wall_prob, backend=backend, min_points=min_points, root=root,
-        body_model=body_model,
+        body_model=body_model, vfov=parse_pair(vfov, "--vfov"), azimuth_step=azimuth_step,
+        source_options=reader_options(subjects=subjects, sequences=sequences, every=every),
     )
     options = RunOptions(out=out, workers=workers, part=parse_part(part), resume=resume, overwrite=overwrite)
     bars: list[tqdm] = []  # opened once every check has passed, so an error line stands alone

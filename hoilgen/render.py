@@ -50,6 +50,7 @@ class RenderConfig:
     beams: int | None = None  # uniform beams over ``vfov`` (64 when neither beams nor sensor is given)
     sensor: str | None = None  # preset name or TOML path
     vfov: tuple[float, float] = (-25.0, 3.0)
+    azimuth_step: float = 360.0 / 2650  # degrees between firings of the uniform sensor (DAPT's 2650 columns)
     seed: int = 0
     shard_size: int = 500
     range_min: float = 5.0
@@ -119,7 +120,8 @@ def resolve_sensor(config: RenderConfig) -> sensors.Sensor:
     """The sensor a configuration renders with: the named preset or file, else uniform beams."""
     if config.sensor is not None:
         return sensors.load_sensor(config.sensor)
-    return sensors.uniform_sensor(DEFAULT_BEAMS if config.beams is None else config.beams, vfov=config.vfov)
+    return sensors.uniform_sensor(DEFAULT_BEAMS if config.beams is None else config.beams, vfov=config.vfov,
+                                  azimuth_step_deg=config.azimuth_step)
 
 
 # ----------------------------------------------------------------------------------------------- the plan

@@ -52,17 +52,25 @@ def parse_part(text: str) -> tuple[int, int]:
     return k, n
 
 
-def parse_span(text: str, name: str) -> tuple[float, float]:
-    """``"H"`` or ``"LO,HI"`` -> ``(lo, hi)`` (a single value gives a fixed ``(H, H)``)."""
+def parse_pair(text: str, name: str) -> tuple[float, float]:
+    """``"LO,HI"`` (or one value ``"V"`` for ``(V, V)``) -> ``(lo, hi)`` with ``lo <= hi``."""
     try:
         values = [float(v) for v in str(text).split(",")]
     except ValueError:
         raise UserError(f"{name} must be a number or LO,HI, got {text!r}") from None
     if len(values) == 1:
         values = values * 2
-    if len(values) != 2 or values[0] > values[1] or values[0] <= 0:
-        raise UserError(f"{name} must be a positive number or LO,HI with LO <= HI, got {text!r}")
+    if len(values) != 2 or values[0] > values[1]:
+        raise UserError(f"{name} must be a number or LO,HI with LO <= HI, got {text!r}")
     return values[0], values[1]
+
+
+def parse_span(text: str, name: str) -> tuple[float, float]:
+    """``"H"`` or ``"LO,HI"`` of positive values -> ``(lo, hi)`` (a single value gives ``(H, H)``)."""
+    lo, hi = parse_pair(text, name)
+    if lo <= 0:
+        raise UserError(f"{name} must be a positive number or LO,HI with LO <= HI, got {text!r}")
+    return lo, hi
 
 
 @dataclass(frozen=True)

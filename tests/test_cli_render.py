@@ -70,6 +70,10 @@ def test_render_inspect_export_end_to_end(tmp_path, capsys):
         (["--resume", "--overwrite"], "exclude"),
         (["--beams", "32", "--sensor", "vlp16"], "not both"),
         (["--root", "/nonexistent/behave-release"], "root"),
+        (["--vfov", "5,-3"], "--vfov"),
+        (["--beams", "16", "--azimuth-step", "0"], "azimuth_step_deg"),
+        (["--subjects", "Sub01"], "--subjects select(s) from a release read with --root"),
+        (["--root", "/nonexistent", "--every", "0"], "--every"),
     ],
 )
 def test_bad_flags_end_in_one_line_and_exit_2(tmp_path, capsys, extra, message):
@@ -78,6 +82,18 @@ def test_bad_flags_end_in_one_line_and_exit_2(tmp_path, capsys, extra, message):
     assert stderr.startswith("hoilgen: error:") and stderr.strip().count("\n") == 0
     assert message in stderr
     assert not list((tmp_path / "out").glob("shard-*")) if (tmp_path / "out").exists() else True
+
+
+def test_uniform_sensor_flags_reach_the_shard(tmp_path, capsys):
+    out = tmp_path / "uniform"
+    code, _, _ = _run(["render", "--dataset", "behave", "--frames", "2", "--out", out, "--beams", "24",
+                       "--vfov", "-20,4", "--azimuth-step", "0.25", "--range-min", "5", "--range-max", "8"], capsys)
+    assert code == 0
+    shard = open_shard(out / "shard-00000.zarr")
+    sensor = shard.attrs["sensor"]
+    assert sensor["azimuth_step_deg"] == 0.25
+    assert np.allclose(sensor["elevations_deg"], np.linspace(-20, 4, 24))
+    assert int(shard.frames(0, shard.n_frames)["ring"].max()) < 24
 
 
 def test_unknown_dataset_and_unwritable_out(tmp_path, capsys):

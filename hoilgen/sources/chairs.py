@@ -82,6 +82,7 @@ class ChairsSource:
 
     name = NAME
     kind = "real"
+    root_layout = ROOT_LAYOUT  # what --root must hold (hoilgen datasets)
 
     def __init__(
         self,

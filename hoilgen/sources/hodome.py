@@ -52,6 +52,7 @@ class HodomeSource:
 
     name = NAME
     kind = "real"
+    root_layout = ROOT_LAYOUT  # what --root must hold (hoilgen datasets)
 
     def __init__(
         self,

@@ -74,6 +74,7 @@ class InterCapSource:
 
     name = NAME
     kind = "real"
+    root_layout = ROOT_LAYOUT  # what --root must hold (hoilgen datasets)
 
     def __init__(
         self,

@@ -62,6 +62,7 @@ class OmomoSource:
 
     name = NAME
     kind = "real"
+    root_layout = ROOT_LAYOUT  # what --root must hold (hoilgen datasets)
 
     def __init__(
         self,
