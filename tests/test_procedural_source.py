@@ -149,5 +149,5 @@ def test_registry_serves_procedural_sources_without_root():
     assert isinstance(open_source("mix"), MixSource)
     with pytest.raises(UserError, match="procedural only"):
         open_source("mix", root="/tmp")
-    with pytest.raises(UserError, match="takes no options"):
+    with pytest.raises(UserError, match="procedural behave source has none"):
         open_source("behave", frames_per_sequence=3)
