@@ -212,6 +212,28 @@ def _on_thigh(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, side: str,
     return HandPlan(side, target, rotation, weight, grip=False, pole=sign * left - 0.5 * up)
 
 
+FINGER_REACH = 0.12  # m: fingertips beyond the palm's centre
+
+
+def _in_plane(v: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Unit vectors (T, 3): ``v`` made square to ``normal``."""
+    v = v - np.sum(v * normal, axis=-1, keepdims=True) * normal
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _above_floor(fingers: np.ndarray, normal: np.ndarray, height: np.ndarray) -> np.ndarray:
+    """Finger directions (T, 3) in the surface's plane, tipped up where the fingertips of a palm
+    at ``height`` would go through the floor."""
+    lowest = -np.clip((height - 0.04) / FINGER_REACH, 0.0, 1.0)  # the most the fingers may point down
+    up = _in_plane(np.broadcast_to([0.0, 0.0, 1.0], fingers.shape), normal)
+    across = _in_plane(fingers - np.sum(fingers * up, axis=-1, keepdims=True) * up, normal)
+    z = np.maximum(np.sum(fingers * up, axis=-1), lowest / np.maximum(up[:, 2], 1e-6))
+    z = np.clip(z, -1.0, 1.0)
+    tipped = np.sqrt(1.0 - z**2)[:, None] * across + z[:, None] * up
+    too_low = fingers[:, 2] < lowest
+    return np.where(too_low[:, None], tipped, fingers)
+
+
 def _carried(subject: Subject, plan: Plan, g_rot: np.ndarray, joints: np.ndarray) -> np.ndarray:
     """Object poses that keep the planned object-in-hand transform on the hand as realised."""
     hand = next(h for h in plan.hands if h.side == plan.attach)
@@ -245,10 +267,9 @@ def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: Ha
         target = target + (APPROACH * (1.0 - weight[frames]))[:, None] * hand.away[frames]
     if hand.rotation is None:  # fingers on along the arm: from the shoulder to the target, along the surface
         _, joints = fk(subject.skeleton, pose[frames], pelvis[frames])
-        reach = target - joints[:, limb.root]
         normal = hand.away[frames]
-        along = reach - np.sum(reach * normal, axis=-1, keepdims=True) * normal
-        rotation = palm_rotation(hand.side, along, normal)
+        along = _in_plane(target - joints[:, limb.root], normal)
+        rotation = palm_rotation(hand.side, _above_floor(along, normal, target[:, 2]), normal)
     else:
         rotation = hand.rotation[frames]
     solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], limb, target, hand.pole[frames],

@@ -211,7 +211,7 @@ HODOME = Profile(
     activities=(
         Activity("lift", ("box", "bucket", "suitcase", "trashcan", "basketball", "monitor", "yogamat"), 2.0, (4.0, 7.0)),
         Activity("carry", ("box", "trashcan", "basketball", "laptop", "monitor", "yogamat", "chair", "stool"), 2.0, (4.0, 7.0)),
-        Activity("carry_side", ("bucket", "suitcase", "kettle", "dumbbell", "backpack", "bottle"), 1.5, (4.0, 7.0)),
+        Activity("carry_side", ("bucket", "suitcase", "kettle", "dumbbell", "backpack"), 1.5, (4.0, 7.0)),
         Activity("sit", ("chair", "stool"), 1.5, (5.0, 8.0)),
         Activity("swing", ("baseballbat", "tennisracket"), 1.0, (3.0, 5.0)),
         Activity("drink", ("bottle", "cup"), 1.0, (3.0, 6.0)),

@@ -25,14 +25,15 @@ X, Y, Z = np.eye(3)
 def box_spots(depth: float, width: float, height: float) -> dict[str, Spot]:
     """Grip, push and top spots of a box-shaped object resting on z = 0 (the user at -x)."""
     grip_x = -depth / 2 + min(depth / 2, 0.12)  # hands on the sides, towards the near edge
+    grip_z = max(0.55 * height, height - 0.045)  # a low box is held near its top: the fingers clear the floor
     if height >= 1.0:  # taller than a hip: palms on the near face, at chest height
         push = ((-depth / 2, min(0.85 * height, 1.25)), (-1.0, 0.0, 0.0))
     else:  # palms flat on the top, just behind the near edge, pressing forward and down
         push = ((-depth / 2 + 0.06, height), (0.0, 0.0, 1.0))
     (px, pz), normal = push
     return {
-        "grip_left": Spot((grip_x, width / 2, 0.55 * height), Y),
-        "grip_right": Spot((grip_x, -width / 2, 0.55 * height), -Y),
+        "grip_left": Spot((grip_x, width / 2, grip_z), Y),
+        "grip_right": Spot((grip_x, -width / 2, grip_z), -Y),
         "push_left": Spot((px, width / 4, pz), normal),
         "push_right": Spot((px, -width / 4, pz), normal),
         "top": Spot((0.0, 0.0, height), Z),
