@@ -246,7 +246,7 @@ def _slide(setting: Setting, backwards: bool) -> Motion:
     ahead, posture = reach_ahead(subject, float(spot[2]), nearest=toes + float(spot[0]) - near_face,
                                  max_hip_flex=np.deg2rad(100.0))  # room for the leading leg's step
     t = setting.t
-    reach = ease((t - 0.2) / 0.6) * (1.0 - ease((t - (duration - 0.7)) / 0.6))
+    reach = ease((t - 0.2) / 0.6)  # the hands stay on the object to the end: letting go would sweep them through it
     fwd = forward_of(heading)
     turn = pose_matrix(np.zeros((n, 3)), heading)[:, :3, :3]
     origin = np.concatenate([path, np.zeros((n, 1))], axis=1) + ahead * fwd

@@ -110,7 +110,7 @@ BEHAVE = Profile(
         Activity("carry", _BEHAVE_HELD, 3.0, (4.0, 7.0)),
         Activity("carry_side", ("suitcase", "toolbox", "backpack"), 1.5, (4.0, 7.0)),
         Activity("wear", ("backpack",), 0.7, (4.0, 7.0)),
-        Activity("push", ("table", "tablesmall", "chairwood", "chairblack", "suitcase", "yogaball"), 2.0, (4.0, 7.0)),
+        Activity("push", ("table", "tablesmall", "chairwood", "chairblack", "suitcase"), 2.0, (4.0, 7.0)),
         Activity("pull", ("table", "tablesmall", "chairwood", "chairblack", "suitcase"), 1.5, (4.0, 7.0)),
         Activity("sit", ("chairblack", "chairwood", "stool", "boxlarge"), 2.5, (5.0, 9.0)),
         Activity("overhead", ("boxsmall", "boxtiny", "basketball", "yogaball", "boxmedium"), 1.0, (3.0, 5.0)),
