@@ -1,0 +1,5 @@
+"""``python -m hoilgen`` runs the ``hoilgen`` command line."""
+
+from hoilgen.cli import main
+
+main()
