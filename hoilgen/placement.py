@@ -7,6 +7,10 @@ joints stay smooth within a sequence. Pure functions of a generator and the sequ
 World: metres, z up; the source's ground is z = 0 before placement. The ground is then tilted a
 little about the human's path centre; each frame the human (with its object) is lifted onto the
 tilted plane at its own position, so people stand upright on a slope.
+
+A sequence that needs a wall (someone leaning on it: :class:`~hoilgen.sources.base.WallHint`)
+always gets that wall, exactly on the hinted plane, and the sensor is placed on the person's side
+of it, so the wall stands behind the person as the sensor sees them.
 """
 
 from __future__ import annotations
@@ -15,10 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hoilgen.sources.base import WallHint
+
 # How far beyond the path's centre points the body (and a carried object) can reach, metres.
 BODY_REACH = 0.6
 WALL_SINK = 0.5  # walls and clutter start this far below the ground plane, so no gap shows on a slope
 SENSOR_CLEARANCE = 1.0  # clutter keeps this far from the sensor's path, metres
+WALL_THICKNESS = 0.2
+HINT_FACING_DEG = 60.0  # the sensor sees a hinted wall at most this far off its normal, from the path's centre
 
 
 @dataclass(frozen=True)
@@ -100,7 +108,8 @@ class SequencePlacement:
 
 
 def place_sequence(
-    rng: np.random.Generator, config: PlacementConfig, path_xy: np.ndarray, duration: float
+    rng: np.random.Generator, config: PlacementConfig, path_xy: np.ndarray, duration: float,
+    wall: WallHint | None = None,
 ) -> SequencePlacement:
     """Draw a sequence's placement around the human's world path ``path_xy`` (T, 2).
 
@@ -109,13 +118,22 @@ def place_sequence(
     configured limits over the whole sequence. Walls sit behind the human (seen from the sensor)
     at the configured distance from the edge of its path, so they never cut through it and never
     stand between sensor and human; clutter stands around the path, outside it.
+
+    With a ``wall`` hint that wall is always there, its face on the hinted plane, and replaces the
+    random one: the sensor looks at it from at most :data:`HINT_FACING_DEG` off its normal and stays
+    farther out from it than every point of the path, by :data:`SENSOR_CLEARANCE` (a passing car
+    slows down to), so every line of sight to the person runs on towards the wall; clutter that
+    would stand in or behind the wall is left out.
     """
     path_xy = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
     centre = 0.5 * (path_xy.min(axis=0) + path_xy.max(axis=0))
     reach = float(np.linalg.norm(path_xy - centre, axis=1).max()) + BODY_REACH
 
     distance = rng.uniform(config.range_min, config.range_max)
-    azimuth = rng.uniform(-np.pi, np.pi)  # direction from the human to the sensor
+    if wall is None:
+        azimuth = rng.uniform(-np.pi, np.pi)  # direction from the human to the sensor
+    else:
+        azimuth = _facing_azimuth(rng, wall, path_xy, centre, distance)
     towards_sensor = np.array([np.cos(azimuth), np.sin(azimuth)])
     sensor_mid = centre + distance * towards_sensor
 
@@ -131,6 +149,8 @@ def place_sequence(
     direction = np.array([np.cos(heading), np.sin(heading)])
     if moving:
         speed = _cap_speed(sensor_mid - centre, direction, speed, duration, config.range_min, config.range_max)
+        if wall is not None:
+            speed = _cap_in_front(wall, path_xy, sensor_mid, direction, speed, duration)
         velocity = speed * direction
         yaw = heading
     else:
@@ -144,14 +164,18 @@ def place_sequence(
     half = 0.5 * duration
     sensor_ends = np.stack([sensor_mid - velocity * half, sensor_mid + velocity * half])
     boxes: list[Box] = []
-    if rng.random() < config.wall_prob:
-        wall = _wall(rng, config, centre, reach, azimuth, ground)
-        if _same_side(wall, centre, sensor_ends):
-            boxes.append(wall)
+    if wall is not None:
+        boxes.append(_hinted_wall(rng, wall, path_xy, ground))
+    elif rng.random() < config.wall_prob:
+        random_wall = _wall(rng, config, centre, reach, azimuth, ground)
+        if _same_side(random_wall, centre, sensor_ends):
+            boxes.append(random_wall)
     if rng.random() < config.clutter_prob:
         for _ in range(int(rng.integers(1, config.clutter_max + 1))):
             item = _clutter(rng, centre, reach, ground)
-            if _segment_distance(item.centre[:2], sensor_ends) > float(np.hypot(*item.half[:2])) + SENSOR_CLEARANCE:
+            if _segment_distance(item.centre[:2], sensor_ends) <= float(np.hypot(*item.half[:2])) + SENSOR_CLEARANCE:
+                continue
+            if wall is None or _in_front(wall, _footprint(item)):
                 boxes.append(item)
 
     return SequencePlacement(
@@ -177,6 +201,47 @@ def _cap_speed(offset: np.ndarray, direction: np.ndarray, speed: float, duration
             return speed
         speed *= 0.5
     return 0.0
+
+
+def _facing_azimuth(rng: np.random.Generator, wall: WallHint, path_xy: np.ndarray, centre: np.ndarray,
+                    distance: float) -> float:
+    """Direction from the path's centre to the sensor for a hinted wall: within
+    :data:`HINT_FACING_DEG` of the wall's normal, and narrower where needed to keep the sensor
+    :data:`SENSOR_CLEARANCE` farther out from the face than the path."""
+    normal = np.asarray(wall.normal)
+    front = float((centre - np.asarray(wall.point)) @ normal)
+    needed = np.clip((_outermost(wall, path_xy) + SENSOR_CLEARANCE - front) / distance, -1.0, 1.0)
+    spread = min(np.deg2rad(HINT_FACING_DEG), float(np.arccos(needed)))
+    return float(np.arctan2(normal[1], normal[0]) + rng.uniform(-spread, spread))
+
+
+def _cap_in_front(wall: WallHint, path_xy: np.ndarray, sensor_mid: np.ndarray, direction: np.ndarray, speed: float,
+                  duration: float) -> float:
+    """The largest speed <= ``speed`` keeping a passing sensor :data:`SENSOR_CLEARANCE` farther out
+    from a hinted wall's face than the path at both ends of the sequence (the distance is linear
+    in time)."""
+    normal = np.asarray(wall.normal)
+    front = float((sensor_mid - np.asarray(wall.point)) @ normal) - _outermost(wall, path_xy) - SENSOR_CLEARANCE
+    rate = abs(float(direction @ normal)) * 0.5 * duration
+    if rate <= 0.0:
+        return speed
+    return float(np.clip(front / rate, 0.0, speed))
+
+
+def _outermost(wall: WallHint, path_xy: np.ndarray) -> float:
+    """How far out from a hinted wall's face the path goes."""
+    return float(((path_xy - np.asarray(wall.point)) @ np.asarray(wall.normal)).max())
+
+
+def _in_front(wall: WallHint, points: np.ndarray) -> bool:
+    """Whether every point (xy) lies on the person's side of a hinted wall's face."""
+    return bool(np.all((points - np.asarray(wall.point)) @ np.asarray(wall.normal) > 0.0))
+
+
+def _footprint(box: Box) -> np.ndarray:
+    """The four corners (4, 2) of a vertical box's footprint."""
+    corners = np.array([[sx, sy] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]) * box.half[:2]
+    return corners @ box.rotation[:2, :2].T + box.centre[:2]
 
 
 def _closest_range(offset: np.ndarray, velocity: np.ndarray, half: float) -> float:
@@ -206,7 +271,7 @@ def _wall(rng: np.random.Generator, config: PlacementConfig, centre: np.ndarray,
     side = azimuth + np.pi + rng.uniform(-np.pi / 3, np.pi / 3)
     twist = rng.uniform(-np.deg2rad(25), np.deg2rad(25))
     gap = rng.uniform(*config.wall_distance)
-    thickness = 0.2
+    thickness = WALL_THICKNESS
     face_distance = (reach + gap) / np.cos(twist)
     outward = np.array([np.cos(side), np.sin(side)])
     face_point = centre + face_distance * outward
@@ -217,6 +282,29 @@ def _wall(rng: np.random.Generator, config: PlacementConfig, centre: np.ndarray,
     mid_xy = face_point + 0.5 * thickness * normal
     centre3 = np.array([mid_xy[0], mid_xy[1], base + 0.5 * (height + WALL_SINK)])
     return Box(centre=centre3, rotation=_rot_z(normal_angle), half=np.array([thickness, width, height + WALL_SINK]) / 2)
+
+
+def _hinted_wall(rng: np.random.Generator, wall: WallHint, path_xy: np.ndarray, ground: Plane) -> Box:
+    """The hinted wall: its face on the hinted plane; where the hint leaves them open, its width
+    (4-12 m, at least enough to span the path and the body's reach beside it) and height (2.5-4 m)
+    and its place along the face (the path always in front of it) are drawn."""
+    normal = np.asarray(wall.normal)
+    point = np.asarray(wall.point)
+    along = np.array([-normal[1], normal[0]])
+    beside = (path_xy - point) @ along
+    lo, hi = float(beside.min()) - BODY_REACH - 0.3, float(beside.max()) + BODY_REACH + 0.3
+    width = wall.width if wall.width is not None else max(rng.uniform(4.0, 12.0), hi - lo)
+    height = wall.height if wall.height is not None else rng.uniform(2.5, 4.0)
+    if width >= hi - lo:
+        middle = rng.uniform(hi - 0.5 * width, lo + 0.5 * width)
+    else:
+        middle = 0.5 * (lo + hi)
+    face_point = point + middle * along
+    base = float(ground.height(face_point)) - WALL_SINK
+    mid_xy = face_point - 0.5 * WALL_THICKNESS * normal
+    centre3 = np.array([mid_xy[0], mid_xy[1], base + 0.5 * (height + WALL_SINK)])
+    rotation = _rot_z(float(np.arctan2(-normal[1], -normal[0])))  # the box's x axis points away from the person
+    return Box(centre=centre3, rotation=rotation, half=np.array([WALL_THICKNESS, width, height + WALL_SINK]) / 2)
 
 
 def _clutter(rng: np.random.Generator, centre: np.ndarray, reach: float, ground: Plane) -> Box:

@@ -476,7 +476,7 @@ def sequence_context(
         raise UserError(f"{config.dataset}: sequence {ref.sequence!r} yielded no frames (it claims {ref.n_frames})")
     path_xy = np.array(path) if path else np.zeros((1, 2))
     rng = seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "placement")
-    placement = place_sequence(rng, config.placement(), path_xy, max(last_time - first_time, 0.0))
+    placement = place_sequence(rng, config.placement(), path_xy, max(last_time - first_time, 0.0), ref.wall)
     bias_rng = seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "beam-bias")
     object_rng = seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "object")
     context = SequenceContext(
