@@ -22,9 +22,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hoilgen.shards import BACKGROUND as BACKGROUND_PART
-from hoilgen.shards import CONTACT_UNDEFINED, KEYPOINT_JOINTS, N_KEYPOINTS, OBJECT_KEYPOINT
-from hoilgen.shards import OBJECT as OBJECT_PART
+from hoilgen.raycast import closest_point_on_triangles
+from hoilgen.shards import BACKGROUND, CONTACT_UNDEFINED, KEYPOINT_JOINTS, N_KEYPOINTS, OBJECT, OBJECT_KEYPOINT
+
+BACKGROUND_PART, OBJECT_PART = BACKGROUND, OBJECT  # the shard format's part labels, under their older names here
 
 CONTACT_THRESHOLD = 0.05  # metres (paper S4)
 
@@ -34,66 +35,13 @@ _RADIUS_BUCKET_RATIO = 4.0
 
 
 def point_triangle_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Exact Euclidean distance from each point to the matching triangle ``(a, b, c)``, (N,).
-
-    Vectorised Voronoi-region test (Ericson, *Real-Time Collision Detection*, 5.1.5); degenerate
-    (zero-area) triangles fall back to the distance to their three edges.
-    """
-    p, a, b, c = (np.asarray(x, dtype=np.float64) for x in (points, a, b, c))
-    ab, ac, ap = b - a, c - a, p - a
-    bp, cp = p - b, p - c
-    d1 = _dot(ab, ap)
-    d2 = _dot(ac, ap)
-    d3 = _dot(ab, bp)
-    d4 = _dot(ac, bp)
-    d5 = _dot(ab, cp)
-    d6 = _dot(ac, cp)
-    vc = d1 * d4 - d3 * d2
-    vb = d5 * d2 - d1 * d6
-    va = d3 * d6 - d5 * d4
-
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        denom = va + vb + vc
-        v = vb / denom
-        w = vc / denom
-
-    in_a = (d1 <= 0) & (d2 <= 0)
-    in_b = (d3 >= 0) & (d4 <= d3)
-    in_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    in_c = (d6 >= 0) & (d5 <= d6)
-    in_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    in_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-
-    # The closest point as a + s*ab + t*ac; the first region that holds wins.
-    regions = [in_a, in_b, in_ab, in_c, in_ac, in_bc]
-    zero, one = np.zeros_like(d1), np.ones_like(d1)
-    s = np.select(regions, [zero, one, t_ab, zero, zero, 1.0 - t_bc], default=v)
-    t = np.select(regions, [zero, zero, zero, one, t_ac, t_bc], default=w)
-    dist = np.linalg.norm(ap - ab * s[:, None] - ac * t[:, None], axis=1)
-
-    bad = ~np.isfinite(dist)
-    if bad.any():
-        pb, ab_, bb, cb = p[bad], a[bad], b[bad], c[bad]
-        dist[bad] = np.minimum.reduce(
-            [_point_segment_distance(pb, ab_, bb), _point_segment_distance(pb, bb, cb), _point_segment_distance(pb, cb, ab_)]
-        )
-    return dist
-
-
-def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", x, y)
-
-
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    length2 = _dot(ab, ab)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(length2 > 0, _dot(p - a, ab) / length2, 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    return np.linalg.norm(p - (a + ab * t[:, None]), axis=1)
+    """Exact Euclidean distance from each point to the matching triangle ``(a, b, c)``, (N,): the
+    distance to :func:`hoilgen.raycast.closest_point_on_triangles` (the package's one point-triangle
+    routine; zero-area triangles included)."""
+    p = np.asarray(points, dtype=np.float64)
+    closest = closest_point_on_triangles(p, *(np.asarray(x, dtype=np.float64) for x in (a, b, c)))
+    d = closest - p
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
 
 
 def within_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, threshold: float) -> np.ndarray:
@@ -200,7 +148,12 @@ def mesh_contact(
 
 def face_contact(vertex_contact: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Face contact from vertex contact: at least two of the face's three vertices (see module doc)."""
-    return vertex_contact[np.asarray(faces)].sum(axis=1) >= 2
+    flags = np.asarray(vertex_contact, dtype=bool)
+    faces = np.asarray(faces)
+    if not flags.any():
+        return np.zeros(len(faces), dtype=bool)
+    a, b, c = flags[faces[:, 0]], flags[faces[:, 1]], flags[faces[:, 2]]
+    return (a & (b | c)) | (b & c)
 
 
 def point_labels(
@@ -213,18 +166,24 @@ def point_labels(
     face's contact flag. Background points get contact 255 (undefined).
     """
     part = np.asarray(hit_part, dtype=np.uint8)
-    contact = np.where(part == BACKGROUND_PART, CONTACT_UNDEFINED, np.asarray(hit_contact, dtype=np.uint8))
+    contact = np.where(part == BACKGROUND, CONTACT_UNDEFINED, np.asarray(hit_contact, dtype=np.uint8))
     return part, contact.astype(np.uint8)
 
 
 def surface_centroid(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted centroid of a mesh surface (3,): independent of how finely it is tessellated."""
-    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    u, w = b - a, c - a
+    nx = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
+    ny = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
+    nz = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    area = 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
     total = area.sum()
     if total <= 0:
-        return np.asarray(vertices, dtype=np.float64).mean(axis=0)
-    return (tri.mean(axis=1) * area[:, None]).sum(axis=0) / total
+        return v.mean(axis=0)
+    return ((a + b + c) / 3.0 * area[:, None]).sum(axis=0) / total
 
 
 def keypoints(joints24: np.ndarray, object_centroid: np.ndarray | None, object_visible: bool) -> tuple[np.ndarray, np.ndarray]:

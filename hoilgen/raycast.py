@@ -282,7 +282,8 @@ class _TriangleSearch:
 def closest_point_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Closest point of triangle (a[i], b[i], c[i]) to p[i], all (M, 3) float64 (Ericson, Real-Time
     Collision Detection, 5.1.5: the Voronoi region of p decides; regions are layered from the lowest
-    priority (face interior) to the highest (vertex a))."""
+    priority (face interior) to the highest (vertex a)). Zero-area triangles (collinear or coincident
+    corners) have no interior: their closest point is the nearest point of their three edges."""
     ab, ac, ap = b - a, c - a, p - a
     d1, d2 = _dot(ab, ap), _dot(ac, ap)
     bp = p - b
@@ -311,7 +312,23 @@ def closest_point_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: n
         out = np.where(region[:, None], a + ab * np.nan_to_num(t_ab)[:, None], out)
     out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
     out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    flat = ~(denom != 0)
+    if flat.any():
+        pf, af, bf, cf = p[flat], a[flat], b[flat], c[flat]
+        edges = np.stack([_closest_on_segments(pf, af, bf), _closest_on_segments(pf, bf, cf),
+                          _closest_on_segments(pf, cf, af)])
+        nearest = np.argmin(((edges - pf) ** 2).sum(axis=2), axis=0)
+        out[flat] = edges[nearest, np.arange(len(pf))]
     return out
+
+
+def _closest_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Closest point of segment (a[i], b[i]) to p[i], (M, 3); a zero-length segment gives a."""
+    ab = b - a
+    length2 = _dot(ab, ab)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(length2 > 0, _dot(p - a, ab) / length2, 0.0)
+    return a + ab * np.clip(t, 0.0, 1.0)[:, None]
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from hoilgen.body import BodyModel, load_body_model
 from hoilgen.body.pose import axis_angle_to_matrix, matrix_to_axis_angle, to_smpl_pose
 from hoilgen.errors import UserError
 from hoilgen.placement import Box, PlacementConfig, Plane, SequencePlacement, place_sequence
-from hoilgen.shards import FrameRecord, ShardWriter
+from hoilgen.shards import BACKGROUND, OBJECT, FrameRecord, ShardWriter
 from hoilgen.sources.base import SequenceRef, Source
 from hoilgen.sources.frame import Frame, ObjectTemplate
 
@@ -388,12 +388,16 @@ def _stream(config: RenderConfig, frame: Frame, purpose: str) -> np.random.Gener
 def _hit_labels(
     kind: np.ndarray, face: np.ndarray, human_face_parts: np.ndarray, human_fc: np.ndarray, object_fc: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-hit part and contact from one lookup table: human faces, then object faces, then background."""
-    n_human, n_object = len(human_face_parts), len(object_fc)
-    part_table = np.concatenate([human_face_parts, np.full(n_object, labels.OBJECT_PART), [labels.BACKGROUND_PART]])
-    contact_table = np.concatenate([human_fc, object_fc, [False]])
-    row = np.where(kind == scene.HUMAN, face, np.where(kind == scene.OBJECT, n_human + face, n_human + n_object))
-    return labels.point_labels(part_table[row], contact_table[row])
+    """Per-hit part and contact: the hit human face's part and contact, the object's part and its hit
+    face's contact, background elsewhere."""
+    part = np.full(len(kind), BACKGROUND, dtype=np.uint8)
+    contact = np.zeros(len(kind), dtype=bool)
+    human, obj = kind == scene.HUMAN, kind == scene.OBJECT
+    part[human] = human_face_parts[face[human]]
+    contact[human] = human_fc[face[human]]
+    part[obj] = OBJECT
+    contact[obj] = object_fc[face[obj]]
+    return labels.point_labels(part, contact)
 
 
 def _finite(*arrays: np.ndarray) -> bool:

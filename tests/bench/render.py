@@ -2,22 +2,32 @@
 
 - ``end_to_end``: ``hoilgen render`` in a fresh process with the default 64-beam sensor (1 and 2
   workers): source frames, LBS, placement, rays, casting, background, noise, contact, labels, Zarr
-  writing. Reported as wall-clock rate for N frames (start-up included) and as the marginal rate
-  N / (t(2N) - t(N)), in which process start-up and imports cancel.
+  writing. Reported as wall-clock rate for N and 2N frames (start-up included) and as the marginal
+  rate N / (t(2N) - t(N)), in which process start-up and imports cancel. Shards hold N / 2 frames,
+  so both workers always have work.
 - ``floor``: for the same frames, only what no renderer can skip: the per-frame scene build (BVH of
   human + object), casting the same window rays (plus the analytic background) and the contact
-  distance queries, in one process.
+  distance queries. Measured in one spawned process (all N frames) and in two spawned processes
+  side by side (the frames split by shard, as two render workers split them; both start together
+  and the rate is N over the time until the last one finishes), so the 2-worker render is compared
+  with what this machine's two cores deliver for the floor, not with twice one core.
 - ``contact``: the two exact contact methods on the same frames: numpy point-triangle distances over
   KD-tree candidates (what the renderer uses) and Open3D ``compute_distance`` on per-mesh scenes
   (a separate scene per mesh, so casting and distances share each BVH).
 - ``trimesh``: a straightforward pipeline on a few of the frames: one trimesh mesh of human, object,
   ground and background boxes, ``mesh.ray.intersects_location`` and ``trimesh.proximity.closest_point``
   over all vertices both ways.
-- ``memory``: RSS sampled after every shard of a longer in-process render.
+- ``memory``: RSS of the 1-worker 2N-frame render process, sampled while it runs: the peak of the
+  last quarter of the run beside that of the second quarter (imports and the first shard done).
+
+Renders, floors and the machine's load average are recorded in the order they ran, so a disturbed
+run can be recognised; ``targets`` states each target, the figure it is judged on and whether it is met.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import shutil
 import statistics
 import subprocess
@@ -32,22 +42,20 @@ import numpy as np
 from hoilgen import labels, raycast, render, workers
 from hoilgen.sources.registry import open_source
 
-
-def _rss_mb() -> float:
-    with open("/proc/self/statm") as fh:
-        pages = int(fh.read().split()[1])
-    import os
-
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+REPO = Path(__file__).parents[2]
+RSS_POLL_S = 0.2
 
 
-def _geometries(config: render.RenderConfig) -> list[render.FrameGeometry]:
-    """Every frame of the render placed and rayed exactly as the renderer does (not timed)."""
+def _geometries(config: render.RenderConfig, shards: list[int] | None = None) -> list[render.FrameGeometry]:
+    """Every frame of the render's ``shards`` (all by default) placed and rayed exactly as the renderer
+    does (not timed)."""
     source = open_source(config.dataset, body_model=config.body_model, seed=config.seed, **dict(config.source_options))
     sensor = render.resolve_sensor(config)
     models = render.BodyModels(config.body_model)
     out = []
     for plan in render.plan_shards(source.sequences(), config.frames, config.shard_size):
+        if shards is not None and plan.index not in shards:
+            continue
         for piece in plan.slices:
             context, frames = render.sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor)
             for posed in render.pose_frames(frames, models):
@@ -60,12 +68,38 @@ def _geometries(config: render.RenderConfig) -> list[render.FrameGeometry]:
     return out
 
 
-def _floor(geometries: list[render.FrameGeometry], config: render.RenderConfig) -> float:
-    start = time.perf_counter()
+def _floor_pass(geometries: list[render.FrameGeometry], config: render.RenderConfig) -> None:
     for g in geometries:
         render.cast_rays(g, config.backend)
         render.vertex_contact(g, config.contact_threshold)
-    return time.perf_counter() - start
+
+
+def _floor_worker(config: render.RenderConfig, shards: list[int], barrier, results) -> None:
+    """A spawned floor process: make its frames' geometry, warm up, wait for the others, time the floor."""
+    geometries = _geometries(config, shards)
+    _floor_pass(geometries[:4], config)  # imports, first BVH
+    barrier.wait()
+    start = time.perf_counter()  # CLOCK_MONOTONIC: comparable between processes
+    _floor_pass(geometries, config)
+    results.put((start, time.perf_counter(), len(geometries)))
+
+
+def _floor(config: render.RenderConfig, groups: list[list[int]]) -> tuple[float, int]:
+    """Floor rate (frames/s) with one spawned process per group of shards, all timed together: the
+    frames of every group over the time from the common start to the last process's end."""
+    context = multiprocessing.get_context("spawn")
+    barrier, results = context.Barrier(len(groups)), context.Queue()
+    with workers._single_threaded_children():  # the environment render workers get
+        processes = [context.Process(target=_floor_worker, args=(config, g, barrier, results)) for g in groups]
+        for p in processes:
+            p.start()
+    spans = [results.get() for _ in processes]
+    for p in processes:
+        p.join()
+        if p.exitcode != 0:
+            raise RuntimeError(f"a floor process failed (exit status {p.exitcode})")
+    frames = sum(n for _, _, n in spans)
+    return frames / (max(end for _, end, _ in spans) - min(start for start, _, _ in spans)), frames
 
 
 def _contact_open3d(g: render.FrameGeometry, threshold: float) -> tuple[np.ndarray, np.ndarray]:
@@ -124,36 +158,74 @@ def _trimesh_frame(g: render.FrameGeometry, threshold: float) -> None:
         labels.face_contact(d_h < threshold, human.faces)
 
 
-def _cli_render(config: render.RenderConfig, out: Path, n_workers: int) -> float:
-    """Seconds for ``hoilgen render`` as a user runs it (a fresh process: imports, source, writing)."""
+def _rss_mb(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/statm") as fh:
+            pages = int(fh.read().split()[1])
+    except OSError:
+        return None
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def _cli_render(config: render.RenderConfig, out: Path, n_workers: int) -> tuple[float, list[float]]:
+    """Seconds for ``hoilgen render`` as a user runs it (a fresh process: imports, source, writing),
+    and the render process's RSS (MB) sampled every :data:`RSS_POLL_S` seconds."""
     argv = ["render", "--dataset", config.dataset, "--frames", str(config.frames), "--shard-size",
             str(config.shard_size), "--seed", str(config.seed), "--backend", config.backend,
             "--workers", str(n_workers), "--out", str(out)]
     code = "import sys; from hoilgen.cli import main; main(sys.argv[1:])"
+    rss: list[float] = []
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code, *argv], check=True, capture_output=True, cwd=Path(__file__).parents[2])
-    return time.perf_counter() - start
+    process = subprocess.Popen([sys.executable, "-c", code, *argv], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, cwd=REPO)
+    while process.poll() is None:
+        sample = _rss_mb(process.pid)
+        if sample is not None:
+            rss.append(sample)
+        time.sleep(RSS_POLL_S)
+    elapsed = time.perf_counter() - start
+    if process.returncode != 0:
+        raise RuntimeError(f"hoilgen render failed: {process.stderr.read().decode()[-2000:]}")
+    return elapsed, rss
+
+
+def _target(target: float, measured: float, judged_on: str) -> dict:
+    return {"target": target, "measured": round(measured, 3), "judged_on": judged_on, "met": bool(measured >= target)}
 
 
 def run(quick: bool) -> dict:
-    n_frames = 100 if quick else 500
+    n_frames = 100 if quick else 1000
     config = render.RenderConfig(dataset="behave", frames=n_frames, shard_size=n_frames // 2, seed=1)
     config = replace(config, backend=raycast.available_backends()[0])
     double = replace(config, frames=2 * n_frames)
+    n_shards = len(render.plan_shards(open_source(config.dataset, seed=config.seed).sequences(), n_frames,
+                                      config.shard_size))
     tmp = Path(tempfile.mkdtemp(prefix="bench-render-"))
+    timeline: list[dict] = []
+
+    def note(step: str, **figures) -> None:
+        timeline.append({"step": step, "load_average_1min": round(os.getloadavg()[0], 2), **figures})
+
     try:
-        # wall time of `hoilgen render` as a user runs it (fresh process: imports, source, writing), and the
-        # marginal rate (2N frames minus N frames: start-up cancels), with 1 and 2 workers
-        wall = {(n, c.frames): _cli_render(c, tmp / f"w{n}-{c.frames}", n) for n in (1, 2) for c in (config, double)}
+        # Each floor runs beside the renders it is compared with, so both see the same machine state.
+        note("start")
+        floor1, floor_frames = _floor(config, [list(range(n_shards))])
+        note("floor_1_process", fps=round(floor1, 1))
+        wall, rss = {}, {}
+        for c in (config, double):
+            wall[1, c.frames], rss[1, c.frames] = _cli_render(c, tmp / f"w1-{c.frames}", 1)
+            note(f"render_1_worker_{c.frames}_frames", seconds=round(wall[1, c.frames], 2))
+        floor2, _ = _floor(config, [list(range(i, n_shards, 2)) for i in range(2)])
+        note("floor_2_processes", fps=round(floor2, 1))
+        for c in (config, double):
+            wall[2, c.frames], _ = _cli_render(c, tmp / f"w2-{c.frames}", 2)
+            note(f"render_2_workers_{c.frames}_frames", seconds=round(wall[2, c.frames], 2))
         summary = workers.run_render(config, workers.RunOptions(out=tmp / f"w1-{n_frames}", resume=True))  # stats only
         frames_done = summary.written + sum(summary.skipped.values())
 
         geometries = _geometries(config)
-        _floor(geometries[:4], config)  # warm-up (imports, first BVH)
-        floor_s = _floor(geometries, config)
-
         with_object = [g for g in geometries if g.object_vertices is not None]
-        sample = with_object[: max(8, len(with_object) // 4)]
+        sample = with_object[: max(8, len(with_object) // 8)]
         agree = all(np.array_equal(a, b) for g in sample[:8]
                     for a, b in zip(_contact_open3d(g, config.contact_threshold), _contact_numpy(g, config.contact_threshold)))
         t = time.perf_counter()
@@ -170,45 +242,54 @@ def run(quick: bool) -> dict:
         for g in with_object[:k]:
             _trimesh_frame(g, config.contact_threshold)
         trimesh_fps = k / (time.perf_counter() - t)
+        note("end")
 
-        rss = []
-        long_config = replace(config, frames=2 * n_frames, shard_size=n_frames // 8)  # 16 shards
-        shard_frames = long_config.shard_size
-        seen = [0]
-
-        def sample_rss(n: int) -> None:
-            seen[0] += n
-            if seen[0] % shard_frames == 0:
-                rss.append(round(_rss_mb(), 1))
-
-        workers.run_render(long_config, workers.RunOptions(out=tmp / "long", workers=1), on_progress=sample_rss)
-
-        fps1, fps2 = (frames_done / wall[(n, n_frames)] for n in (1, 2))
-        marginal1, marginal2 = (n_frames / (wall[(n, 2 * n_frames)] - wall[(n, n_frames)]) for n in (1, 2))
-        floor_fps = len(geometries) / floor_s
+        wall_fps = {n: {f: f / wall[n, f] for f in (n_frames, 2 * n_frames)} for n in (1, 2)}
+        marginal = {n: n_frames / (wall[n, 2 * n_frames] - wall[n, n_frames]) for n in (1, 2)}
+        samples = rss[1, 2 * n_frames]
+        quarter = len(samples) // 4  # the second quarter has imports and the first shard behind it
+        early_peak, late_peak = max(samples[quarter:2 * quarter], default=0.0), max(samples[3 * quarter:], default=0.0)
         rays = [len(g.rays) for g in geometries]
+        targets = {
+            "fps_2_workers_marginal": _target(60, marginal[2], "end_to_end_fps_marginal.workers_2"),
+            "fps_2_workers_wall": _target(60, wall_fps[2][2 * n_frames], f"end_to_end_fps_wall.workers_2 ({2 * n_frames} frames)"),
+            "ratio_2_workers_to_floor_2_processes": _target(0.5, marginal[2] / floor2, "marginal 2 workers / floor 2 processes"),
+            "ratio_1_worker_to_floor_1_process": _target(0.5, marginal[1] / floor1, "marginal 1 worker / floor 1 process"),
+            "speedup_vs_trimesh": _target(30, wall_fps[1][n_frames] / trimesh_fps, f"wall 1 worker ({n_frames} frames) / trimesh"),
+            "memory_flat": {"target": "peak RSS of the last quarter <= 1.05 x that of the second quarter",
+                            "measured": round(late_peak / early_peak, 3) if early_peak else None,
+                            "judged_on": f"1-worker render of {2 * n_frames} frames",
+                            "met": bool(early_peak and late_peak <= 1.05 * early_peak)},
+        }
         return {
             "frames": frames_done,
+            "floor_frames": floor_frames,
             "sensor": "uniform64 (-25..+3 deg, 2650 columns)",
+            "shard_size": config.shard_size,
             "rays_per_frame": {"min": min(rays), "median": statistics.median(rays), "max": max(rays)},
             "points_per_frame": dict(zip(("min", "median", "max"), summary.points_per_frame or (0, 0, 0))),
             "skipped": summary.skipped,
-            "end_to_end_fps_wall": {"workers_1": round(fps1, 1), "workers_2": round(fps2, 1),
-                                    "frames": n_frames, "includes": "process start, imports, source, writing"},
-            "end_to_end_fps_marginal": {"workers_1": round(marginal1, 1), "workers_2": round(marginal2, 1)},
-            "floor_fps_1_process": round(floor_fps, 1),
-            "ratio_marginal_1_worker_to_floor": round(marginal1 / floor_fps, 3),
-            "ratio_marginal_2_workers_to_floor_on_2_cores": round(marginal2 / (2 * floor_fps), 3),
-            "ratio_marginal_2_workers_to_floor_1_process": round(marginal2 / floor_fps, 3),
+            "end_to_end_fps_wall": {
+                f"workers_{n}": {f"{f}_frames": round(wall_fps[n][f], 1) for f in (n_frames, 2 * n_frames)} for n in (1, 2)
+            } | {"includes": "process start, imports, source, writing"},
+            "end_to_end_fps_marginal": {f"workers_{n}": round(marginal[n], 1) for n in (1, 2)},
+            "floor_fps": {"1_process": round(floor1, 1), "2_processes": round(floor2, 1),
+                          "2_process_scaling": round(floor2 / floor1, 3)},
+            "ratio_marginal_1_worker_to_floor_1_process": round(marginal[1] / floor1, 3),
+            "ratio_marginal_2_workers_to_floor_2_processes": round(marginal[2] / floor2, 3),
+            "ratio_wall_2_workers_to_floor_2_processes": round(wall_fps[2][2 * n_frames] / floor2, 3),
             "contact_ms_per_frame": {"numpy_kdtree_plus_combined_bvh": round(1e3 * numpy_s, 2),
                                      "open3d_per_mesh_scenes": round(1e3 * open3d_s, 2),
                                      "identical_labels_on_8_frames": bool(agree)},
             "trimesh_pipeline_fps": round(trimesh_fps, 3),
-            "speedup_vs_trimesh": {"wall_workers_1": round(fps1 / trimesh_fps, 1),
-                                   "marginal_workers_2": round(marginal2 / trimesh_fps, 1)},
-            "rss_mb_after_each_shard": rss,
-            "rss_growth_mb_after_first_two_shards": round(rss[-1] - rss[1], 1) if len(rss) > 2 else None,
-            "targets": {"fps_at_least": 60, "ratio_to_floor_at_least": 0.5, "speedup_vs_trimesh_at_least": 30},
+            "speedup_vs_trimesh": {"wall_workers_1": round(wall_fps[1][n_frames] / trimesh_fps, 1),
+                                   "marginal_workers_2": round(marginal[2] / trimesh_fps, 1)},
+            "rss_mb_1_worker_render": {"at_deciles": [round(samples[min(len(samples) - 1, i * len(samples) // 10)], 1)
+                                                      for i in range(11)] if samples else [],
+                                       "peak_second_quarter": round(early_peak, 1), "peak_last_quarter": round(late_peak, 1)},
+            "timeline": timeline,
+            "targets": targets,
+            "all_targets_met": all(t["met"] for t in targets.values()),
         }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -77,6 +77,53 @@ def fk(skeleton: Skeleton, rotvec: np.ndarray, root: np.ndarray) -> tuple[np.nda
     return g_rot, g_pos - skeleton.rest[0] + np.asarray(root, dtype=np.float64).reshape(-1, 1, 3)
 
 
+@dataclass(frozen=True, eq=False)
+class Chain:
+    """The part of a skeleton that moves some joints: those joints and all their ancestors, parents
+    first, as a small skeleton of its own (``parents`` index into ``joints``).
+
+    Forward kinematics over a chain does exactly the arithmetic of :func:`fk` for its joints (the
+    same operations on the same numbers), only fewer of them: a wrist needs 8 joints, not 24.
+    """
+
+    joints: np.ndarray  # (C,) skeleton joints, parents before children
+    rest: np.ndarray  # (C, 3)
+    parents: np.ndarray  # (C,) index within the chain, -1 for the root
+    levels: tuple
+
+    @classmethod
+    def of(cls, skeleton: Skeleton, joints: Sequence[int]) -> Chain:
+        keep: set[int] = set()
+        for j in joints:
+            j = int(j)
+            while j >= 0 and j not in keep:
+                keep.add(j)
+                j = int(skeleton.parents[j])
+        depth = {j: _depth(skeleton.parents, j) for j in keep}
+        order = np.array(sorted(keep, key=lambda j: (depth[j], j)), dtype=np.int64)
+        where = {int(j): i for i, j in enumerate(order)}
+        parents = np.array([where.get(int(skeleton.parents[j]), -1) for j in order], dtype=np.int64)
+        return cls(joints=order, rest=skeleton.rest[order], parents=parents, levels=kinematic_levels(parents))
+
+    def index(self, joint: int) -> int:
+        """Position of skeleton ``joint`` within the chain."""
+        return int(np.flatnonzero(self.joints == joint)[0])
+
+    def fk(self, rotvec: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (T, C, 3, 3) and positions (T, C, 3) of the chain's joints, as :func:`fk`
+        gives them for these joints, from a whole skeleton's ``rotvec`` (T, 24, 3)."""
+        rot = axis_angle_to_matrix(rotvec[:, self.joints])
+        g_rot, g_pos = forward_kinematics(rot, self.rest, self.parents, self.levels)
+        return g_rot, g_pos - self.rest[0] + root.reshape(-1, 1, 3)
+
+
+def _depth(parents: np.ndarray, joint: int) -> int:
+    depth = 0
+    while parents[joint] >= 0:
+        joint, depth = int(parents[joint]), depth + 1
+    return depth
+
+
 def point_on(g_rot: np.ndarray, g_pos: np.ndarray, joint: int, offset: np.ndarray) -> np.ndarray:
     """World position (T, 3) of a point fixed to ``joint``, ``offset`` from it in the rest frame."""
     return g_pos[:, joint] + np.einsum("tij,j->ti", g_rot[:, joint], np.asarray(offset, dtype=np.float64))
@@ -188,20 +235,23 @@ def polish(
     Minimises the weighted squared distances of the effectors to their targets; a step is kept
     only where it lowers that error (otherwise the frame's damping grows tenfold), so the polish
     never makes a frame worse, even for targets out of reach. Only frames whose error exceeds
-    ``tolerance`` (metres) are iterated. The Jacobian is taken by finite differences (3 per
-    joint forward-kinematics passes per step, batched over frames).
+    ``tolerance`` (metres) are iterated. The Jacobian is taken by finite differences: the 3 per
+    joint bumped poses of every frame go through one forward-kinematics pass over only the
+    joints that move the effectors (:class:`Chain`).
     """
     rotvec = np.array(rotvec, dtype=np.float64).reshape(-1, 24, 3)
     root = np.asarray(root, dtype=np.float64).reshape(-1, 3)
     joints = list(joints)
     n_params = 3 * len(joints)
+    chain = Chain.of(skeleton, [e.joint for e in effectors])
+    at = [chain.index(e.joint) for e in effectors]
 
     def residual(rv: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        g_rot, g_pos = fk(skeleton, rv, root[frames])
-        res = [np.sqrt(e.weight) * (point_on(g_rot, g_pos, e.joint, e.offset) - e.target[frames]) for e in effectors]
-        for e in effectors:
+        g_rot, g_pos = chain.fk(rv, root[frames])
+        res = [np.sqrt(e.weight) * (point_on(g_rot, g_pos, c, e.offset) - e.target[frames]) for e, c in zip(effectors, at)]
+        for e, c in zip(effectors, at):
             if e.rotation is not None:  # two columns of the rotation: its axes' directions
-                res.append(np.sqrt(e.rotation_weight) * (g_rot[:, e.joint, :, :2] - e.rotation[frames][:, :, :2]).reshape(-1, 6))
+                res.append(np.sqrt(e.rotation_weight) * (g_rot[:, c, :, :2] - e.rotation[frames][:, :, :2]).reshape(-1, 6))
         return np.concatenate(res, axis=1)
 
     eps = 1e-5
@@ -217,11 +267,14 @@ def polish(
         if frames.size == 0:
             break
         current = rotvec[frames]
-        jac = np.empty((frames.size, r.shape[1], n_params))
+        bumped = np.repeat(current[None], n_params, axis=0)  # (P, T, 24, 3): parameter k bumped in row k
         for k in range(n_params):
-            bumped = current.copy()
-            bumped[:, joints[k // 3], k % 3] += eps
-            jac[:, :, k] = (residual(bumped, frames) - r) / eps
+            bumped[k, :, joints[k // 3], k % 3] += eps
+        if frames.size > 1:
+            r_bumped = residual(bumped.reshape(-1, 24, 3), np.tile(frames, n_params)).reshape(n_params, frames.size, -1)
+        else:  # numpy's einsum rounds a batch of one differently from larger ones: keep one frame a batch of one
+            r_bumped = np.stack([residual(b, frames) for b in bumped])
+        jac = np.ascontiguousarray(((r_bumped - r) / eps).transpose(1, 2, 0))
         lhs = np.swapaxes(jac, 1, 2) @ jac + lam[frames, None, None] * np.eye(n_params)
         step = np.linalg.solve(lhs, -np.einsum("trk,tr->tk", jac, r)[..., None])[..., 0]
         trial = current.copy()
