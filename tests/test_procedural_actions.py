@@ -11,7 +11,7 @@ from hoilgen.body import load_body_model
 from hoilgen.body.pose import within_limits
 from hoilgen.body.shapes import sample_betas
 from hoilgen.sources.frame import ObjectState
-from hoilgen.sources.procedural.actions import ACTIONS
+from hoilgen.sources.procedural.actions import ACTIONS, WALLS
 from hoilgen.sources.procedural.profiles import PROFILES
 from hoilgen.sources.procedural.quality import joint_speed, penetration_depth
 from hoilgen.sources.procedural.staging import Setting, spot_world
@@ -22,7 +22,7 @@ EFFECTOR_PARTS = {
     "pelvis": (0, 1, 2), "back": (3, 6, 9),
 }
 ON_FOOT = {"stand", "walk", "carry_side", "wear", "umbrella", "drag", "push_cart", "lift", "carry", "overhead", "push",
-           "pull", "carry_pole", "sweep", "lean_table", "swing", "drink", "sit", "sit_recline", "sit_swivel"}
+           "pull", "carry_pole", "sweep", "lean_table", "swing", "drink", "sit", "sit_recline", "sit_swivel", "lean_wall"}
 
 FAST = [
     ("walk", "road", None, 4.0),
@@ -33,6 +33,7 @@ FAST = [
     ("push", "behave", "tablesmall", 4.0),
     ("carry_side", "road", "suitcase", 4.0),
     ("umbrella", "road", "umbrella", 4.0),
+    ("lean_wall", "road", None, 8.0),
 ]
 SLOW = [
     ("stand", "road", None, 4.0), ("wear", "road", "backpack", 4.0), ("drag", "road", "suitcase", 5.0),
@@ -44,7 +45,7 @@ SLOW = [
     ("sit", "behave", "chairblack", 7.0), ("sit", "behave", "boxlarge", 6.0), ("sit_recline", "chairs", "chair010", 7.0),
     ("sit_swivel", "chairs", "chair001", 7.0), ("ride_scooter", "road", "escooter", 4.0),
     ("ride_skateboard", "intercap", "skateboard", 5.0), ("ride_bicycle", "road", "bicycle_small", 4.0),
-    ("carry_side", "behave", "toolbox", 4.0),
+    ("carry_side", "behave", "toolbox", 4.0), ("lean_wall", "hodome", None, 7.0), ("lean_wall", "behave", None, 5.0),
 ]
 
 
@@ -62,7 +63,9 @@ def _run(body, action, profile, obj, seconds, seed):
     asset = None if obj is None else prof.objects[obj]()
     subject = subjects[seed % 2]
     n = int(round(seconds * prof.fps))
-    motion = ACTIONS[action](Setting(subject, asset, prof.fps, n, np.random.default_rng(seed)))
+    rng = np.random.default_rng(seed)
+    wall = WALLS[action](rng) if action in WALLS else None
+    motion = ACTIONS[action](Setting(subject, asset, prof.fps, n, rng, wall=wall))
     return model, subject, asset, prof.fps, motion
 
 

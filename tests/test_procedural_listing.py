@@ -24,6 +24,8 @@ def test_listing_covers_every_dataset_name_with_its_character():
     assert all(infos[n].root_layout for n in ("behave", "chairs", "hodome", "omomo", "intercap"))
     text = format_datasets([infos["behave"]], detail=True)
     assert "yogamat" in text and "lift:" in text and "--root:   the release folder, laid out as" in text
+    assert "lean_wall" in infos["road"].actions and "lean_wall" in infos["mix"].actions
+    assert "lean_wall: Leaning on a wall" in format_datasets([infos["road"]], detail=True)
 
 
 def test_datasets_command_prints_text_and_json(capsys):

@@ -3,7 +3,9 @@
 An action is a function of a :class:`~staging.Setting` (subject, object, frame rate, length,
 random stream) returning a realised :class:`~compose.Motion`; the profiles name them in their
 activities. The actions live in modules by kind: on foot (:mod:`.locomotion`), with the hands
-(:mod:`.manipulation`), seated (:mod:`.seating`) and riding (:mod:`.riding`).
+(:mod:`.manipulation`), seated (:mod:`.seating`), riding (:mod:`.riding`) and leaning on a wall
+(:mod:`.leaning`). An action that needs a wall names, in :data:`WALLS`, how its wall is drawn:
+the source asks placement for that wall and hands it to the action.
 """
 
 from __future__ import annotations
@@ -11,7 +13,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
 
-from hoilgen.sources.procedural import locomotion, manipulation, riding, seating
+import numpy as np
+
+from hoilgen.sources.base import WallHint
+from hoilgen.sources.procedural import leaning, locomotion, manipulation, riding, seating
 from hoilgen.sources.procedural.compose import Motion
 from hoilgen.sources.procedural.staging import Setting
 
@@ -40,6 +45,12 @@ ACTIONS: Mapping[str, Callable[[Setting], Motion]] = MappingProxyType({
     "ride_bicycle": riding.ride_bicycle,
     "ride_scooter": riding.ride_scooter,
     "ride_skateboard": riding.ride_skateboard,
+    "lean_wall": leaning.lean_wall,
+})
+
+# The actions that need a wall, and how each draws it (from the sequence's plan stream).
+WALLS: Mapping[str, Callable[[np.random.Generator], WallHint]] = MappingProxyType({
+    "lean_wall": leaning.wall_for,
 })
 
 # What each action is, in a few words (``hoilgen datasets``).
@@ -60,4 +71,5 @@ REQUIRED_SPOTS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "ride_bicycle": ("seat", "handlebar_left", "handlebar_right", "pedal_left", "pedal_right"),
     "ride_scooter": ("deck_front", "deck_rear", "handlebar_left", "handlebar_right"),
     "ride_skateboard": ("deck_front", "deck_rear"),
+    "lean_wall": (),
 })

@@ -6,7 +6,8 @@ hand must be and how firmly it follows its target, where the object is. :func:`r
 that plan into joint rotations in a fixed order: trunk, head and relaxed arms from the plan's
 curves; the pelvis; the legs onto their foot targets; the arms onto their hand targets (blended
 with the relaxed arm by the hand's weight, so reaching and letting go are smooth); the fingers
-closed round bars. The result is a :class:`Motion`: SMPL-family parameters per frame plus the
+closed round bars. A foot may be lifted off its step onto a target of its own (a sole against a
+wall). The result is a :class:`Motion`: SMPL-family parameters per frame plus the
 contacts the action meant to make (``intents``), which tests and benchmarks check.
 """
 
@@ -23,7 +24,7 @@ from hoilgen.sources.procedural.subject import FINGERS_REST, GRIP_CURL, PALM_NOR
 
 ARMS = {"left": LEFT_ARM, "right": RIGHT_ARM}
 LEGS = {"left": LEFT_LEG, "right": RIGHT_LEG}
-EFFECTORS = ("left_hand", "right_hand", "left_foot", "right_foot", "pelvis", "back")
+EFFECTORS = ("left_hand", "right_hand", "left_foot", "right_foot", "pelvis", "back", "left_shoulder", "right_shoulder")
 TRUNK_AND_HEAD = (3, 6, 9, 12, 15)
 APPROACH = 0.12  # m: a hand not yet (or no longer) holding hovers this far off the surface
 SMOOTH_SECONDS = 0.03  # limb solutions are smoothed over this (a Gaussian's sigma) against frame-to-frame jumps
@@ -53,6 +54,19 @@ class FeetPlan:
 
     ankle: np.ndarray
     rotation: np.ndarray
+    pole: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class FootPlan:
+    """One foot taken off its step onto a target: ankle joint ``target`` (T, 3), foot ``rotation``
+    (T, 3, 3), knee ``pole`` (T, 3), and how much it follows (``weight`` (T,) in [0, 1]; 0 leaves
+    the leg as the gait or the feet plan put it)."""
+
+    side: str
+    target: np.ndarray
+    rotation: np.ndarray
+    weight: np.ndarray
     pole: np.ndarray
 
 
@@ -93,6 +107,7 @@ class Plan:
     feet: FeetPlan | None = None
     gait: Gait | None = None
     hands: list[HandPlan] = field(default_factory=list)
+    raised_feet: list[FootPlan] = field(default_factory=list)
     object_pose: np.ndarray | None = None
     part_poses: np.ndarray | None = None
     intents: list[Intent] = field(default_factory=list)
@@ -172,6 +187,8 @@ def realise(subject: Subject, plan: Plan) -> Motion:
             pose = solve_limb(subject.skeleton, pose, pelvis, LEGS[side], plan.feet.ankle[:, k], plan.feet.pole[:, k],
                               end_rotation=plan.feet.rotation[:, k], rotation_weight=1.0,
                               smooth_frames=SMOOTH_SECONDS * plan.fps)
+    for foot in plan.raised_feet:
+        pose = _place_foot(subject, pose, pelvis, foot, SMOOTH_SECONDS * plan.fps)
 
     lap = np.broadcast_to(np.asarray(plan.lap, dtype=np.float64), (n,))
     busy = {h.side for h in plan.hands}
@@ -246,6 +263,23 @@ def _carried(subject: Subject, plan: Plan, g_rot: np.ndarray, joints: np.ndarray
     held = hand.weight > 0.5
     moved = actual @ np.linalg.inv(planned) @ plan.object_pose
     return np.where(held[:, None, None], moved, plan.object_pose)
+
+
+def _place_foot(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, foot: FootPlan, smooth_frames: float) -> np.ndarray:
+    """One leg onto its raised foot's target, blended joint by joint from the leg as it was by the
+    foot's weight (as :func:`_place_hand` does for arms)."""
+    weight = np.clip(np.asarray(foot.weight, dtype=np.float64), 0.0, 1.0)
+    frames = np.flatnonzero(weight > 0)
+    if frames.size == 0:
+        return pose
+    limb = LEGS[foot.side]
+    solved = solve_limb(subject.skeleton, pose[frames], pelvis[frames], limb, foot.target[frames], foot.pole[frames],
+                        end_rotation=foot.rotation[frames], rotation_weight=1.0, smooth_frames=smooth_frames)
+    joints = [limb.root, limb.mid, limb.end]
+    out = pose.copy()
+    w = np.repeat(weight[frames][:, None], len(joints), axis=1)
+    out[frames[:, None], joints] = slerp(pose[frames][:, joints], solved[:, joints], w)
+    return clip_to_limits(subject.skeleton, out, joints)
 
 
 def _place_hand(subject: Subject, pose: np.ndarray, pelvis: np.ndarray, hand: HandPlan, smooth_frames: float) -> np.ndarray:

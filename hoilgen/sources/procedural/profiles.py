@@ -42,7 +42,12 @@ class Activity:
 
 @dataclass(frozen=True)
 class Profile:
-    """A dataset's character (see the module docstring)."""
+    """A dataset's character (see the module docstring).
+
+    ``added`` are activities added after the profile's first ones: each takes its ``weight`` as
+    a share (in [0, 1]) of all sequences, decided from a stream of its own, so that adding one
+    leaves every other sequence exactly as it was (see ``ProceduralSource.plan``).
+    """
 
     name: str
     title: str
@@ -52,16 +57,20 @@ class Profile:
     objects: Mapping[str, Callable[[], ObjectAsset]]
     activities: tuple[Activity, ...]
     notes: str = ""
+    added: tuple[Activity, ...] = ()
 
     def __post_init__(self) -> None:
-        for activity in self.activities:
+        for activity in self.activities + self.added:
             unknown = set(activity.objects) - set(self.objects)
             if unknown:
                 raise ValueError(f"profile {self.name}: activity {activity.action} names unknown objects {sorted(unknown)}")
+        shares = [a.weight for a in self.added]
+        if any(w < 0 for w in shares) or sum(shares) > 1.0:
+            raise ValueError(f"profile {self.name}: added activities need shares in [0, 1] summing to at most 1")
 
     @property
     def actions(self) -> tuple[str, ...]:
-        return tuple(dict.fromkeys(a.action for a in self.activities))
+        return tuple(dict.fromkeys(a.action for a in self.activities + self.added))
 
 
 def _table(entries: dict[str, Callable[[], ObjectAsset]]) -> Mapping[str, Callable[[], ObjectAsset]]:
@@ -116,7 +125,9 @@ BEHAVE = Profile(
         Activity("overhead", ("boxsmall", "boxtiny", "basketball", "yogaball", "boxmedium"), 1.0, (3.0, 5.0)),
         Activity("kick", ("basketball", "yogaball"), 0.5, (2.0, 4.0)),
     ),
-    notes="frames at the 30 fps release rate; chairs and tables are pushed and pulled as well as sat on / moved",
+    notes="frames at the 30 fps release rate; chairs and tables are pushed and pulled as well as sat on / moved; "
+          "4 % of sequences lean on a wall (human only, the wall placed where they lean)",
+    added=(Activity("lean_wall", (), 0.04, (5.0, 9.0)),),
 )
 
 # ------------------------------------------------------------------------------------------------
@@ -223,7 +234,9 @@ HODOME = Profile(
         Activity("lean_table", ("desk",), 0.5, (3.0, 6.0)),
         Activity("wear", ("backpack",), 0.4, (4.0, 7.0)),
     ),
-    notes="object names are of HODome's kinds, not its release's file names; ~60 fps",
+    notes="object names are of HODome's kinds, not its release's file names; ~60 fps; "
+          "4 % of sequences lean on a wall (human only, the wall placed where they lean)",
+    added=(Activity("lean_wall", (), 0.04, (5.0, 9.0)),),
 )
 
 # ------------------------------------------------------------------------------------------------
@@ -341,7 +354,9 @@ ROAD = Profile(
         Activity("walk", (), 1.0, (4.0, 8.0)),
         Activity("stand", (), 0.5, (3.0, 6.0)),
     ),
-    notes="no dataset behind it: the paper names cycling as missing from the five; 10 fps like a spinning LiDAR",
+    notes="no dataset behind it: the paper names cycling as missing from the five; 10 fps like a spinning LiDAR; "
+          "6 % of sequences wait leaning on a wall (the wall placed where they lean)",
+    added=(Activity("lean_wall", (), 0.06, (5.0, 10.0)),),
 )
 
 PROFILES: Mapping[str, Profile] = MappingProxyType({p.name: p for p in (BEHAVE, CHAIRS, HODOME, OMOMO, INTERCAP, ROAD)})

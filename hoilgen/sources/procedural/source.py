@@ -5,7 +5,11 @@ Sequence ``i`` of a profile is ``<dataset>-p<i:06d>``. What it shows (activity, 
 subject, duration) is drawn from the sequence's own stream ``seeding.rng(seed, dataset,
 sequence, stream="plan")``, so ``n_frames`` is known without making the motion, and the motion
 itself comes from the stream ``"motion"``: the same seed gives the same frames, whichever
-sequences are asked for and in whatever order. A subject's shape comes from
+sequences are asked for and in whatever order. Whether a sequence is one of the profile's added
+activities (``Profile.added``) is drawn from the stream ``"plan-added"``, so sequences that are
+not keep what they were before the activity was added. An action that needs a wall (see
+``actions.WALLS``) draws it from the plan stream: the sequence's reference carries it for
+placement (``SequenceRef.wall``) and the action gets it in its setting. A subject's shape comes from
 ``seeding.rng(seed, dataset, "subject-<k>", stream="shape")``, the same in every sequence.
 
 Frames are in the project world (z up, ground z = 0): ``Frame.to_world`` is the identity and the
@@ -26,11 +30,11 @@ import numpy as np
 from hoilgen import seeding
 from hoilgen.errors import UserError
 from hoilgen.objects import ObjectAsset
-from hoilgen.sources.base import SequenceRef
+from hoilgen.sources.base import SequenceRef, WallHint
 from hoilgen.sources.frame import BodyState, Frame, ObjectState, ObjectTemplate
-from hoilgen.sources.procedural.actions import ACTIONS
+from hoilgen.sources.procedural.actions import ACTIONS, WALLS
 from hoilgen.sources.procedural.compose import Motion
-from hoilgen.sources.procedural.profiles import MIX_RATIOS, PROFILES, Profile, activity_shares
+from hoilgen.sources.procedural.profiles import MIX_RATIOS, PROFILES, Activity, Profile, activity_shares
 from hoilgen.sources.procedural.staging import Setting
 from hoilgen.sources.procedural.subject import Subject, calibrate
 
@@ -44,6 +48,7 @@ class SequencePlan:
     object: str | None
     subject: int
     n_frames: int
+    wall: WallHint | None = None
 
 
 def profile_named(name: str) -> Profile:
@@ -95,8 +100,9 @@ class ProceduralSource:
 
     # -- what else the generator offers --------------------------------------------------------
     def ref(self, index: int) -> SequenceRef:
-        return SequenceRef(dataset=self.name, sequence=self.sequence_id(index), n_frames=self.plan(index).n_frames,
-                           fps=self.fps)
+        plan = self.plan(index)
+        return SequenceRef(dataset=self.name, sequence=self.sequence_id(index), n_frames=plan.n_frames, fps=self.fps,
+                           wall=plan.wall)
 
     def sequence_id(self, index: int) -> str:
         return f"{self.name}-p{int(index):06d}"
@@ -108,14 +114,25 @@ class ProceduralSource:
         return int(ref.sequence[len(prefix):])
 
     def plan(self, index: int) -> SequencePlan:
-        """Activity, object, subject and length of sequence ``index`` (cheap: no motion is made)."""
+        """Activity, object, subject, length and wall of sequence ``index`` (cheap: no motion is made)."""
         g = seeding.rng(self.seed, self.name, self.sequence_id(index), stream="plan")
         profile = self.profile
         activity = profile.activities[int(g.choice(len(profile.activities), p=activity_shares(profile)))]
+        activity = self._added(index) or activity
         obj = None if not activity.objects else activity.objects[int(g.integers(len(activity.objects)))]
         subject = int(g.integers(len(profile.subjects)))
         duration = float(g.uniform(*activity.duration))
-        return SequencePlan(index, activity.action, obj, subject, max(2, int(round(duration * self.fps))))
+        wall = WALLS[activity.action](g) if activity.action in WALLS else None
+        return SequencePlan(index, activity.action, obj, subject, max(2, int(round(duration * self.fps))), wall)
+
+    def _added(self, index: int) -> Activity | None:
+        """The added activity sequence ``index`` becomes, if any (its own stream: see the module docstring)."""
+        if not self.profile.added:
+            return None
+        u = seeding.rng(self.seed, self.name, self.sequence_id(index), stream="plan-added").random()
+        shares = np.cumsum([a.weight for a in self.profile.added])
+        chosen = int(np.searchsorted(shares, u, side="right"))
+        return self.profile.added[chosen] if chosen < len(shares) else None
 
     def motion(self, plan: SequencePlan) -> Motion:
         """The realised motion of a planned sequence (the last one is kept: shards split sequences)."""
@@ -128,6 +145,7 @@ class ProceduralSource:
             fps=self.fps,
             n_frames=plan.n_frames,
             rng=seeding.rng(self.seed, self.name, key, stream="motion"),
+            wall=plan.wall,
         )
         motion = ACTIONS[plan.activity](setting)
         self._last = (key, motion)

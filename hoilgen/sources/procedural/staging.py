@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoilgen.objects import ObjectAsset, Spot
+from hoilgen.sources.base import WallHint
 from hoilgen.sources.procedural.compose import HandPlan, hand_rotation, palm_rotation
 from hoilgen.sources.procedural.postures import Crouch, reach
 from hoilgen.sources.procedural.motion import ease, forward_of, left_of, yaw_matrix
@@ -22,13 +23,15 @@ UP = np.array([0.0, 0.0, 1.0])
 @dataclass(frozen=True, eq=False)
 class Setting:
     """What an action is given: the subject, the object (None: human only), the frame rate, the
-    number of frames and the sequence's random stream."""
+    number of frames, the sequence's random stream and the wall placement puts up for it (None:
+    the action asked for none)."""
 
     subject: Subject
     asset: ObjectAsset | None
     fps: float
     n_frames: int
     rng: np.random.Generator
+    wall: WallHint | None = None
 
     @property
     def t(self) -> np.ndarray:

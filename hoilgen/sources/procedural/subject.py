@@ -4,18 +4,24 @@ The actions put body *surfaces* on objects (a palm on a box, buttocks on a seat,
 ground), while inverse kinematics moves *joints*. :func:`calibrate` measures, once per subject
 from the open body's mesh, where those surfaces lie relative to the joints: the palm and the
 grip inside the curled fingers, the sole under the ankle, the buttocks under the pelvis when
-seated, the back and the chest in front of and behind the spine, the hips' half width.
+seated, the back and the chest in front of and behind the spine, the hips' half width, the
+buttocks behind the pelvis when standing. The subject keeps the body model it was measured on,
+so an action can pose the exact mesh of a planned motion (to keep it off a wall).
 All offsets are in SMPL's rest frame (x = body left, y = up, z = forward), from a joint.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hoilgen.sources.procedural.ik import Skeleton
 from hoilgen.sources.procedural.postures import PostureTable, posture_table
+
+if TYPE_CHECKING:
+    from hoilgen.body import BodyModel
 
 PELVIS, L_HIP, R_HIP, SPINE1, L_KNEE, R_KNEE, SPINE2, L_ANKLE, R_ANKLE, SPINE3 = range(10)
 L_FOOT, R_FOOT, NECK, L_COLLAR, R_COLLAR, HEAD, L_SHOULDER, R_SHOULDER = range(10, 18)
@@ -60,9 +66,11 @@ class Subject:
     chest_depth: float  # chest surface forward of the spine3 joint
     belly_depth: float  # belly surface forward of the spine1 joint
     hip_half_width: float  # the hips' and thighs' half width at the hip joints
+    buttock_depth: float  # the standing buttocks' back surface behind the pelvis joint
     thigh_radius: float  # the thigh's top surface above the hip-knee line, at mid-thigh
     stand_height: float  # pelvis joint height above flat soles with the rest pose's straight legs
     postures: PostureTable  # the reaching postures this body can take (see postures.py)
+    model: BodyModel  # the body measured on (SMPL family)
 
     @property
     def rest(self) -> np.ndarray:
@@ -79,7 +87,7 @@ class Subject:
         return float(np.linalg.norm(sk.bone(L_KNEE)) + np.linalg.norm(sk.bone(L_ANKLE)))
 
 
-def calibrate(model, betas: np.ndarray, name: str, sex: str) -> Subject:
+def calibrate(model: BodyModel, betas: np.ndarray, name: str, sex: str) -> Subject:
     """Measure a subject on ``model`` (a :class:`hoilgen.body.BodyModel` of the SMPL family)."""
     betas = np.asarray(betas, dtype=np.float64).reshape(-1)
     rest_out = model.forward(np.zeros((1, 72)), betas[None])
@@ -124,6 +132,8 @@ def calibrate(model, betas: np.ndarray, name: str, sex: str) -> Subject:
     hips = verts[np.isin(parts, (PELVIS, L_HIP, R_HIP))]
     hip_band = hips[np.abs(hips[:, 1] - joints[L_HIP, 1]) < 0.05]
     hip_half_width = float(np.abs(hip_band[:, 0]).max())
+    seat_band = hips[np.abs(hips[:, 1] - joints[PELVIS, 1]) < 0.12]
+    buttock_depth = float(joints[PELVIS, 2] - seat_band[:, 2].min())
     mid_thigh = 0.5 * (joints[L_HIP] + joints[L_KNEE])
     thigh = verts[parts == L_HIP]
     ring = thigh[np.abs(thigh[:, 1] - mid_thigh[1]) < 0.03]
@@ -135,8 +145,9 @@ def calibrate(model, betas: np.ndarray, name: str, sex: str) -> Subject:
     return Subject(
         name=name, sex=sex, betas=betas, skeleton=skeleton, palm=palm, grip=grip, sole_drop=sole_drop,
         ball=ball, heel=heel, toe_reach=toe_reach, seat_drop=seat_drop, seat_back=seat_back, back_depth=back_depth,
-        chest_depth=chest_depth, belly_depth=belly_depth, hip_half_width=hip_half_width, thigh_radius=thigh_radius,
-        stand_height=stand_height, postures=posture_table(skeleton, stand_height, sole_drop, palm_reach),
+        chest_depth=chest_depth, belly_depth=belly_depth, hip_half_width=hip_half_width, buttock_depth=buttock_depth,
+        thigh_radius=thigh_radius, stand_height=stand_height,
+        postures=posture_table(skeleton, stand_height, sole_drop, palm_reach), model=model,
     )
 
 
