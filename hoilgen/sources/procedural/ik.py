@@ -90,6 +90,7 @@ class Chain:
     rest: np.ndarray  # (C, 3)
     parents: np.ndarray  # (C,) index within the chain, -1 for the root
     levels: tuple
+    below: tuple  # per chain joint: the levels of its descendants, as (joints, parents) index arrays
 
     @classmethod
     def of(cls, skeleton: Skeleton, joints: Sequence[int]) -> Chain:
@@ -103,18 +104,47 @@ class Chain:
         order = np.array(sorted(keep, key=lambda j: (depth[j], j)), dtype=np.int64)
         where = {int(j): i for i, j in enumerate(order)}
         parents = np.array([where.get(int(skeleton.parents[j]), -1) for j in order], dtype=np.int64)
-        return cls(joints=order, rest=skeleton.rest[order], parents=parents, levels=kinematic_levels(parents))
+        levels = kinematic_levels(parents)
+        below = []
+        for c in range(len(order)):
+            inside = np.zeros(len(order), dtype=bool)
+            inside[c] = True
+            per_level = []
+            for level, pars in levels:  # parents come a level before their children
+                hit = inside[pars]
+                inside[level[hit]] = True
+                if hit.any():
+                    per_level.append((level[hit], pars[hit]))
+            below.append(tuple(per_level))
+        return cls(joints=order, rest=skeleton.rest[order], parents=parents, levels=levels, below=tuple(below))
 
     def index(self, joint: int) -> int:
-        """Position of skeleton ``joint`` within the chain."""
-        return int(np.flatnonzero(self.joints == joint)[0])
+        """Position of skeleton ``joint`` within the chain (-1 when it is not in the chain)."""
+        found = np.flatnonzero(self.joints == joint)
+        return int(found[0]) if found.size else -1
 
-    def fk(self, rotvec: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (T, C, 3, 3) and positions (T, C, 3) of the chain's joints, as :func:`fk`
-        gives them for these joints, from a whole skeleton's ``rotvec`` (T, 24, 3)."""
+    def local(self, rotvec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Local rotations (T, C, 3, 3) of the chain's joints from a whole skeleton's ``rotvec`` (T, 24, 3),
+        and their world rotations and positions before the root is placed (see :meth:`placed`)."""
         rot = axis_angle_to_matrix(rotvec[:, self.joints])
-        g_rot, g_pos = forward_kinematics(rot, self.rest, self.parents, self.levels)
-        return g_rot, g_pos - self.rest[0] + root.reshape(-1, 1, 3)
+        return (rot, *forward_kinematics(rot, self.rest, self.parents, self.levels))
+
+    def placed(self, g_pos: np.ndarray, root: np.ndarray) -> np.ndarray:
+        """Positions (T, C, 3) with the pelvis at ``root`` (T, 3), as :func:`fk` places them."""
+        return g_pos - self.rest[0] + root.reshape(-1, 1, 3)
+
+    def turned(self, c: int, rot_c: np.ndarray, rot: np.ndarray, g_rot: np.ndarray, g_pos: np.ndarray) -> None:
+        """Forward kinematics redone, in place, after chain joint ``c``'s local rotation became ``rot_c``
+        (B, 3, 3): ``g_rot``/``g_pos`` (B, C, ...) hold the results for the local rotations ``rot``;
+        only ``c``'s world rotation and its descendants change, by the same steps :func:`fk` takes."""
+        p = self.parents[c]
+        g_rot[:, c] = rot_c if p < 0 else g_rot[:, p] @ rot_c
+        rest = np.broadcast_to(self.rest, (len(rot), len(self.joints), 3))
+        for joints, pars in self.below[c]:
+            parent_rot = g_rot[:, pars]
+            g_rot[:, joints] = parent_rot @ rot[:, joints]
+            offset = rest[:, joints] - rest[:, pars]
+            g_pos[:, joints] = np.einsum("bjik,bjk->bji", parent_rot, offset) + g_pos[:, pars]
 
 
 def _depth(parents: np.ndarray, joint: int) -> int:
@@ -235,9 +265,9 @@ def polish(
     Minimises the weighted squared distances of the effectors to their targets; a step is kept
     only where it lowers that error (otherwise the frame's damping grows tenfold), so the polish
     never makes a frame worse, even for targets out of reach. Only frames whose error exceeds
-    ``tolerance`` (metres) are iterated. The Jacobian is taken by finite differences: the 3 per
-    joint bumped poses of every frame go through one forward-kinematics pass over only the
-    joints that move the effectors (:class:`Chain`).
+    ``tolerance`` (metres) are iterated. The Jacobian is taken by finite differences (3 bumped
+    poses per joint); forward kinematics runs only over the joints that move the effectors
+    (:class:`Chain`), and a bumped joint redoes only itself and what hangs below it.
     """
     rotvec = np.array(rotvec, dtype=np.float64).reshape(-1, 24, 3)
     root = np.asarray(root, dtype=np.float64).reshape(-1, 3)
@@ -246,13 +276,39 @@ def polish(
     chain = Chain.of(skeleton, [e.joint for e in effectors])
     at = [chain.index(e.joint) for e in effectors]
 
-    def residual(rv: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        g_rot, g_pos = chain.fk(rv, root[frames])
+    def residual_of(g_rot: np.ndarray, g_pos: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        g_pos = chain.placed(g_pos, root[frames])
         res = [np.sqrt(e.weight) * (point_on(g_rot, g_pos, c, e.offset) - e.target[frames]) for e, c in zip(effectors, at)]
         for e, c in zip(effectors, at):
             if e.rotation is not None:  # two columns of the rotation: its axes' directions
                 res.append(np.sqrt(e.rotation_weight) * (g_rot[:, c, :, :2] - e.rotation[frames][:, :, :2]).reshape(-1, 6))
         return np.concatenate(res, axis=1)
+
+    def residual(rv: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        return residual_of(*chain.local(rv)[1:], frames)
+
+    def bumped_residuals(current: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """Residuals (P, T, R) with parameter k bumped by ``eps`` in row k."""
+        if frames.size == 1:  # numpy's einsum rounds a batch of one unlike larger ones: keep it a batch of one
+            out = []
+            for k in range(n_params):
+                bumped = current.copy()
+                bumped[:, joints[k // 3], k % 3] += eps
+                out.append(residual(bumped, frames))
+            return np.stack(out)
+        rot, g_rot, g_pos = chain.local(current)
+        rows = np.tile(frames, 3)
+        out = []
+        for joint in joints:  # its three axes at once; only the joint and what hangs below it move
+            turned_rot, turned_pos = np.tile(g_rot, (3, 1, 1, 1)), np.tile(g_pos, (3, 1, 1))
+            c = chain.index(joint)
+            if c >= 0:
+                rv = np.repeat(current[None, :, joint], 3, axis=0)
+                for axis in range(3):
+                    rv[axis, :, axis] += eps
+                chain.turned(c, axis_angle_to_matrix(rv.reshape(-1, 3)), np.tile(rot, (3, 1, 1, 1)), turned_rot, turned_pos)
+            out.append(residual_of(turned_rot, turned_pos, rows).reshape(3, frames.size, -1))
+        return np.concatenate(out)
 
     eps = 1e-5
     frames = np.arange(len(rotvec))
@@ -267,14 +323,7 @@ def polish(
         if frames.size == 0:
             break
         current = rotvec[frames]
-        bumped = np.repeat(current[None], n_params, axis=0)  # (P, T, 24, 3): parameter k bumped in row k
-        for k in range(n_params):
-            bumped[k, :, joints[k // 3], k % 3] += eps
-        if frames.size > 1:
-            r_bumped = residual(bumped.reshape(-1, 24, 3), np.tile(frames, n_params)).reshape(n_params, frames.size, -1)
-        else:  # numpy's einsum rounds a batch of one differently from larger ones: keep one frame a batch of one
-            r_bumped = np.stack([residual(b, frames) for b in bumped])
-        jac = np.ascontiguousarray(((r_bumped - r) / eps).transpose(1, 2, 0))
+        jac = np.ascontiguousarray(((bumped_residuals(current, frames) - r) / eps).transpose(1, 2, 0))
         lhs = np.swapaxes(jac, 1, 2) @ jac + lam[frames, None, None] * np.eye(n_params)
         step = np.linalg.solve(lhs, -np.einsum("trk,tr->tk", jac, r)[..., None])[..., 0]
         trial = current.copy()
@@ -322,23 +371,24 @@ def solve_limb(
     target = np.asarray(target, dtype=np.float64).reshape(-1, 3)
     pole = np.broadcast_to(np.asarray(pole, dtype=np.float64), target.shape)
     offset = np.zeros(3) if end_offset is None else np.asarray(end_offset, dtype=np.float64)
-    g_rot, g_pos = fk(skeleton, rotvec, root)
+    chain = Chain.of(skeleton, (limb.end,))
+    _, g_rot, g_pos = chain.local(rotvec)
     if end_rotation is None:
-        end_rot_now = g_rot[:, limb.end]
+        end_rot_now = g_rot[:, chain.index(limb.end)]
         wrist_target = target - np.einsum("tij,j->ti", end_rot_now, offset)
     else:
         wrist_target = target - np.einsum("tij,j->ti", end_rotation, offset)
-    parent = skeleton.parents[limb.root]
+    parent = chain.index(skeleton.parents[limb.root])
     local_root, local_mid = two_bone(
-        g_rot[:, parent], g_pos[:, limb.root], skeleton.bone(limb.mid), skeleton.bone(limb.end),
-        np.asarray(limb.hinge), wrist_target, pole,
+        g_rot[:, parent], chain.placed(g_pos, root)[:, chain.index(limb.root)], skeleton.bone(limb.mid),
+        skeleton.bone(limb.end), np.asarray(limb.hinge), wrist_target, pole,
     )
     rotvec[:, limb.root] = matrix_to_axis_angle(local_root)
     rotvec[:, limb.mid] = matrix_to_axis_angle(local_mid)
     rotvec = clip_to_limits(skeleton, rotvec, (limb.root, limb.mid))
     if end_rotation is not None:
-        g_rot, _ = fk(skeleton, rotvec, root)
-        local_end = np.swapaxes(g_rot[:, limb.mid], -1, -2) @ end_rotation
+        _, g_rot, _ = chain.local(rotvec)
+        local_end = np.swapaxes(g_rot[:, chain.index(limb.mid)], -1, -2) @ end_rotation
         rotvec[:, limb.end] = matrix_to_axis_angle(local_end)
         rotvec = clip_to_limits(skeleton, rotvec, (limb.end,))
     effector = Effector(limb.end, offset, target, rotation=end_rotation, rotation_weight=rotation_weight)
