@@ -19,6 +19,7 @@ part that leans (spot ``"wall"``).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 
 import numpy as np
 
@@ -132,7 +133,7 @@ def lean(setting: Setting, style: str, side: str) -> Motion:
     )
     motion = realise(subject, plan)
     if held.palm is not None:  # the hand goes from where the relaxed arm has it
-        motion = realise(subject, replace(plan, hands=[_palm_on_wall(subject, held, wall, leaning, motion)]))
+        motion = realise(subject, replace(plan, hands=[_palm_on_wall(subject, held, wall, schedule, motion)]))
     return press(subject, motion, wall, leaning > 0.99, fps)
 
 
@@ -236,7 +237,7 @@ def _inclined(subject: Subject, wall: WallFrame, heading: float, tip: float, inc
                 step_width=step_width, side=side)
 
 
-_LEANS = {"back": _back, "back_foot": _back_foot, "shoulder": _shoulder, "hand": _hand}
+_LEANS = MappingProxyType({"back": _back, "back_foot": _back_foot, "shoulder": _shoulder, "hand": _hand})
 
 
 # ----------------------------------------------------------------------------------------------- in time
@@ -358,18 +359,22 @@ def _leg_ceiling(subject: Subject, pelvis: np.ndarray, heading: np.ndarray, pitc
     return best
 
 
-def _palm_on_wall(subject: Subject, lean: Lean, wall: WallFrame, leaning: np.ndarray, relaxed: Motion) -> HandPlan:
+def _palm_on_wall(subject: Subject, lean: Lean, wall: WallFrame, schedule: Schedule, relaxed: Motion) -> HandPlan:
     """The palm flat on the wall while leaning. It travels in a straight line from where the
-    relaxed arm of ``relaxed`` holds it to :data:`HOVER` off the face while the lean is under way,
-    turning flat on the way, then straight in onto the face (and back the same way when pushing
-    off), so the hand never sweeps through the wall."""
+    relaxed arm of ``relaxed`` holds it to :data:`HOVER` off the face over the first two thirds
+    of leaning in, turning flat on the way, then straight in onto the face over the second half
+    (and back the same way when pushing off), so the hand never sweeps through the wall."""
     centre, fingers, pole = lean.palm
-    n = len(leaning)
+    n = relaxed.n_frames
+    tl = schedule.timeline
+    out, onto = np.ones(n), np.ones(n)
+    if "settle" in tl.names:
+        out, onto = _part_of(tl, "settle", 0.0, 0.65), _part_of(tl, "settle", 0.5, 1.0)
+    if "release" in tl.names:
+        out, onto = out - _part_of(tl, "release", 0.35, 1.0), onto - _part_of(tl, "release", 0.0, 0.5)
     wrist = 20 if lean.side == "left" else 21
     g_rot, joints = fk(subject.skeleton, relaxed.pose.reshape(n, 24, 3), relaxed.joints[:, 0])
     hanging = point_on(g_rot, joints, wrist, subject.palm[lean.side])
-    out = ease(np.clip(leaning / 0.5, 0.0, 1.0))
-    onto = ease(np.clip((leaning - 0.5) / 0.5, 0.0, 1.0))
     hover = centre + HOVER * wall.out
     target = hanging + out[:, None] * (hover - hanging) + onto[:, None] * (centre - hover)
     flat = hand_rotation(lean.side, np.tile(fingers, (n, 1)), np.tile(-wall.out, (n, 1)))
