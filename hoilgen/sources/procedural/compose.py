@@ -86,7 +86,7 @@ class Plan:
     ``path`` (T, 2) is where the body travels; ``pelvis`` (T, 3) the pelvis joint itself (path
     plus posture: crouching, sitting); ``heading`` (T,) the facing. The feet either follow
     explicit targets (``feet``) or step along ``path`` (``gait``, planned from the path when
-    not given).
+    not given); ``raised_feet`` then take single feet off onto targets of their own.
     Trunk and head curves are radians per frame (see :func:`~motion.set_spine`).
     """
 
