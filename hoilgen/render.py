@@ -266,19 +266,24 @@ def frame_geometry(
     native_to_sensor = np.linalg.solve(sensor_pose, native_to_world)
     rot, shift = native_to_sensor[:3, :3], native_to_sensor[:3, 3]
     human_v = posed.vertices @ rot.T + shift
-    if _degenerate(human_v):
+    lo, hi = labels.bounds(human_v)
+    if _flat(lo, hi):
         return "degenerate_mesh"
+    farthest = _farthest(human_v)
     obj_v = obj_f = None
     if template is not None:
         obj_v = template.posed_vertices(frame.object) @ rot.T + shift
         obj_f = template.faces
-        if not _finite(obj_v) or _degenerate(obj_v) or len(obj_f) == 0 or obj_f.max() >= len(obj_v):
+        if not _finite(obj_v) or len(obj_f) == 0 or obj_f.max() >= len(obj_v):
             return "degenerate_mesh"
+        obj_lo, obj_hi = labels.bounds(obj_v)
+        if _flat(obj_lo, obj_hi):
+            return "degenerate_mesh"
+        lo, hi = np.minimum(lo, obj_lo), np.maximum(hi, obj_hi)
+        farthest = max(farthest, _farthest(obj_v))
     if not _in_vertical_fov(human_v, sensor):
         return "outside_fov"
 
-    everything = human_v if obj_v is None else np.concatenate([human_v, obj_v])
-    lo, hi = labels.bounds(everything)
     lo, hi = lo - config.window_margin, hi + config.window_margin
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     window = sensors.angular_window(corners, sensor, margin_deg=0.0)
@@ -293,7 +298,7 @@ def frame_geometry(
         frame=frame, sensor_pose=sensor_pose, native_to_world=native_to_world,
         human_vertices=human_v, human_faces=faces, joints=posed.joints24 @ rot.T + shift,
         object_vertices=obj_v, object_faces=obj_f, ground=ground, boxes=boxes, rays=rays,
-        farthest=float(np.sqrt((everything * everything).sum(axis=1).max())),
+        farthest=math.sqrt(farthest),
         human_cast=scene.visible_faces(human_v, faces, heights) if posed.closed else np.arange(len(faces)),
         object_cast=None if obj_v is None else (
             scene.visible_faces(obj_v, obj_f, heights) if template_closed else np.arange(len(obj_f))),
@@ -404,10 +409,15 @@ def _finite(*arrays: np.ndarray) -> bool:
     return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
-def _degenerate(vertices: np.ndarray) -> bool:
-    """A mesh with no extent (every vertex in one place) cannot be hit meaningfully."""
-    lo, hi = labels.bounds(vertices)
+def _flat(lo: np.ndarray, hi: np.ndarray) -> bool:
+    """A mesh with no extent (every vertex in one place, bounds ``lo``..``hi``) cannot be hit meaningfully."""
     return bool((hi - lo).max() < 1e-6)
+
+
+def _farthest(vertices: np.ndarray) -> float:
+    """The largest squared distance of a vertex from the sensor."""
+    x, y, z = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+    return float((x * x + y * y + z * z).max())
 
 
 def _lifted(frame: Frame, placement: SequencePlacement) -> np.ndarray:

@@ -4,13 +4,15 @@
   workers): source frames, LBS, placement, rays, casting, background, noise, contact, labels, Zarr
   writing. Reported as wall-clock rate for N and 2N frames (start-up included) and as the marginal
   rate N / (t(2N) - t(N)), in which process start-up and imports cancel. Shards hold N / 2 frames,
-  so both workers always have work.
+  so both workers always have work. Each render runs twice; the faster run counts.
 - ``floor``: for the same frames, only what no renderer can skip: the per-frame scene build (BVH of
   human + object), casting the same window rays (plus the analytic background) and the contact
   distance queries. Measured in one spawned process (all N frames) and in two spawned processes
   side by side (the frames split by shard, as two render workers split them; both start together
   and the rate is N over the time until the last one finishes), so the 2-worker render is compared
-  with what this machine's two cores deliver for the floor, not with twice one core.
+  with what this machine's two cores deliver for the floor, not with twice one core. Each floor is
+  timed in three rounds over the same prepared frames; the fastest round counts (a floor measured
+  while another process used a core would flatter the renders).
 - ``contact``: the two exact contact methods on the same frames: numpy point-triangle distances over
   KD-tree candidates (what the renderer uses) and Open3D ``compute_distance`` on per-mesh scenes
   (a separate scene per mesh, so casting and distances share each BVH).
@@ -26,6 +28,7 @@ run can be recognised; ``targets`` states each target, the figure it is judged o
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import shutil
@@ -74,32 +77,39 @@ def _floor_pass(geometries: list[render.FrameGeometry], config: render.RenderCon
         render.vertex_contact(g, config.contact_threshold)
 
 
-def _floor_worker(config: render.RenderConfig, shards: list[int], barrier, results) -> None:
-    """A spawned floor process: make its frames' geometry, warm up, wait for the others, time the floor."""
+def _floor_worker(config: render.RenderConfig, shards: list[int], rounds: int, barrier, results) -> None:
+    """A spawned floor process: make its frames' geometry, warm up, then time the floor ``rounds``
+    times, each round starting together with the other processes."""
     geometries = _geometries(config, shards)
     _floor_pass(geometries[:4], config)  # imports, first BVH
-    barrier.wait()
-    start = time.perf_counter()  # CLOCK_MONOTONIC: comparable between processes
-    _floor_pass(geometries, config)
-    results.put((start, time.perf_counter(), len(geometries)))
+    for r in range(rounds):
+        barrier.wait()
+        start = time.perf_counter()  # CLOCK_MONOTONIC: comparable between processes
+        _floor_pass(geometries, config)
+        results.put((r, start, time.perf_counter(), len(geometries)))
 
 
-def _floor(config: render.RenderConfig, groups: list[list[int]]) -> tuple[float, int]:
-    """Floor rate (frames/s) with one spawned process per group of shards, all timed together: the
-    frames of every group over the time from the common start to the last process's end."""
+def _floor(config: render.RenderConfig, groups: list[list[int]], rounds: int) -> tuple[list[float], int]:
+    """Floor rates (frames/s), one per round, with one spawned process per group of shards, all timed
+    together: the frames of every group over the time from the round's common start to the last
+    process's end."""
     context = multiprocessing.get_context("spawn")
     barrier, results = context.Barrier(len(groups)), context.Queue()
     with workers._single_threaded_children():  # the environment render workers get
-        processes = [context.Process(target=_floor_worker, args=(config, g, barrier, results)) for g in groups]
+        processes = [context.Process(target=_floor_worker, args=(config, g, rounds, barrier, results)) for g in groups]
         for p in processes:
             p.start()
-    spans = [results.get() for _ in processes]
+    spans = [results.get() for _ in range(rounds * len(processes))]
     for p in processes:
         p.join()
         if p.exitcode != 0:
             raise RuntimeError(f"a floor process failed (exit status {p.exitcode})")
-    frames = sum(n for _, _, n in spans)
-    return frames / (max(end for _, end, _ in spans) - min(start for start, _, _ in spans)), frames
+    frames = sum(n for r, _, _, n in spans if r == 0)
+    rates = []
+    for r in range(rounds):
+        spans_r = [(s, e) for q, s, e, _ in spans if q == r]
+        rates.append(frames / (max(e for _, e in spans_r) - min(s for s, _ in spans_r)))
+    return rates, frames
 
 
 def _contact_open3d(g: render.FrameGeometry, threshold: float) -> tuple[np.ndarray, np.ndarray]:
@@ -195,6 +205,7 @@ def _target(target: float, measured: float, judged_on: str) -> dict:
 
 def run(quick: bool) -> dict:
     n_frames = 100 if quick else 1000
+    floor_rounds, render_rounds = (1, 1) if quick else (3, 2)
     config = render.RenderConfig(dataset="behave", frames=n_frames, shard_size=n_frames // 2, seed=1)
     config = replace(config, backend=raycast.available_backends()[0])
     double = replace(config, frames=2 * n_frames)
@@ -207,20 +218,30 @@ def run(quick: bool) -> dict:
         timeline.append({"step": step, "load_average_1min": round(os.getloadavg()[0], 2), **figures})
 
     try:
-        # Each floor runs beside the renders it is compared with, so both see the same machine state.
+        # Each floor runs just before the renders it is compared with, so both see the same machine state;
+        # floors are the best of their rounds and renders the fastest of theirs.
         note("start")
-        floor1, floor_frames = _floor(config, [list(range(n_shards))])
-        note("floor_1_process", fps=round(floor1, 1))
-        wall, rss = {}, {}
-        for c in (config, double):
-            wall[1, c.frames], rss[1, c.frames] = _cli_render(c, tmp / f"w1-{c.frames}", 1)
-            note(f"render_1_worker_{c.frames}_frames", seconds=round(wall[1, c.frames], 2))
-        floor2, _ = _floor(config, [list(range(i, n_shards, 2)) for i in range(2)])
-        note("floor_2_processes", fps=round(floor2, 1))
-        for c in (config, double):
-            wall[2, c.frames], _ = _cli_render(c, tmp / f"w2-{c.frames}", 2)
-            note(f"render_2_workers_{c.frames}_frames", seconds=round(wall[2, c.frames], 2))
-        summary = workers.run_render(config, workers.RunOptions(out=tmp / f"w1-{n_frames}", resume=True))  # stats only
+        floor1_rounds, floor_frames = _floor(config, [list(range(n_shards))], floor_rounds)
+        note("floor_1_process", fps=[round(f, 1) for f in floor1_rounds])
+        stats_out = tmp / f"w1-{n_frames}-0"  # kept: its shards give the points per frame
+        wall: dict[tuple[int, int], float] = {}
+        rss: dict[tuple[int, int], list[float]] = {}
+        for n_workers, floor_groups in ((1, None), (2, [list(range(i, n_shards, 2)) for i in range(2)])):
+            if floor_groups is not None:
+                floor2_rounds, _ = _floor(config, floor_groups, floor_rounds)
+                note("floor_2_processes", fps=[round(f, 1) for f in floor2_rounds])
+            for round_ in range(render_rounds):
+                for c in (config, double):
+                    out = tmp / f"w{n_workers}-{c.frames}-{round_}"
+                    seconds, samples = _cli_render(c, out, n_workers)
+                    if out != stats_out:
+                        shutil.rmtree(out)
+                    key = (n_workers, c.frames)
+                    wall[key] = min(wall.get(key, math.inf), seconds)
+                    rss.setdefault(key, samples)
+                    note(f"render_{n_workers}_worker{'s' if n_workers > 1 else ''}_{c.frames}_frames", seconds=round(seconds, 2))
+        floor1, floor2 = max(floor1_rounds), max(floor2_rounds)
+        summary = workers.run_render(config, workers.RunOptions(out=stats_out, resume=True))  # stats only
         frames_done = summary.written + sum(summary.skipped.values())
 
         geometries = _geometries(config)
@@ -274,7 +295,8 @@ def run(quick: bool) -> dict:
             } | {"includes": "process start, imports, source, writing"},
             "end_to_end_fps_marginal": {f"workers_{n}": round(marginal[n], 1) for n in (1, 2)},
             "floor_fps": {"1_process": round(floor1, 1), "2_processes": round(floor2, 1),
-                          "2_process_scaling": round(floor2 / floor1, 3)},
+                          "2_process_scaling": round(floor2 / floor1, 3), "rounds": floor_rounds},
+            "render_rounds": render_rounds,
             "ratio_marginal_1_worker_to_floor_1_process": round(marginal[1] / floor1, 3),
             "ratio_marginal_2_workers_to_floor_2_processes": round(marginal[2] / floor2, 3),
             "ratio_wall_2_workers_to_floor_2_processes": round(wall_fps[2][2 * n_frames] / floor2, 3),
