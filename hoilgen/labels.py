@@ -25,7 +25,6 @@ from scipy.spatial import cKDTree
 from hoilgen.raycast import closest_point_on_triangles
 from hoilgen.shards import BACKGROUND, CONTACT_UNDEFINED, KEYPOINT_JOINTS, N_KEYPOINTS, OBJECT, OBJECT_KEYPOINT
 
-BACKGROUND_PART, OBJECT_PART = BACKGROUND, OBJECT  # the shard format's part labels, under their older names here
 
 CONTACT_THRESHOLD = 0.05  # metres (paper S4)
 

@@ -12,7 +12,7 @@ from hoilgen import render, sensors
 from hoilgen.body import load_body_model
 from hoilgen.body.pose import within_limits
 from hoilgen.body.shapes import sample_betas
-from hoilgen.labels import BACKGROUND_PART
+from hoilgen.shards import BACKGROUND
 from hoilgen.shards import open_shard
 from hoilgen.sources.base import WallHint
 from hoilgen.sources.procedural import leaning
@@ -151,7 +151,7 @@ def test_the_rendered_wall_stands_on_the_hinted_plane_behind_the_person(tmp_path
         world = frame["xyz"].astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]
         d = (world[:, :2] - point) @ normal
         human = frame["part"] < 24
-        background = frame["part"] == BACKGROUND_PART
+        background = frame["part"] == BACKGROUND
         upright = background & (world[:, 2] > 0.3)  # off the ground: the wall
         walls += int(upright.sum())
         assert upright.sum() > 20, "the hinted wall was not hit"
