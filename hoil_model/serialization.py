@@ -69,6 +69,19 @@ def z_order_decode(code: torch.Tensor, depth: int) -> torch.Tensor:
     return deinterleave(code)
 
 
+def _reflect_or_exchange(x: list[torch.Tensor], i: int, q: int) -> None:
+    """One step of Skilling's Hilbert transform at bit ``q``, in place: where axis ``i`` has the
+    bit, reflect axis 0's lower bits; elsewhere exchange them between axes 0 and ``i``."""
+    p = q - 1
+    flip = (x[i] & q) != 0
+    x0_flipped = x[0] ^ p
+    if i == 0:
+        x[0] = torch.where(flip, x0_flipped, x[0])
+        return
+    t = (x[0] ^ x[i]) & p
+    x[0], x[i] = torch.where(flip, x0_flipped, x[0] ^ t), torch.where(flip, x[i], x[i] ^ t)
+
+
 def hilbert_encode(grid: torch.Tensor, depth: int) -> torch.Tensor:
     """Hilbert index of (N, 3) cells on the ``2**depth`` cube (Skilling's transpose algorithm).
 
@@ -79,15 +92,8 @@ def hilbert_encode(grid: torch.Tensor, depth: int) -> torch.Tensor:
     x = [grid[:, i].clone() for i in range(3)]
     q = 1 << (depth - 1)
     while q > 1:  # inverse undo of the curve's reflections and exchanges, top bit first
-        p = q - 1
         for i in range(3):
-            flip = (x[i] & q) != 0
-            x0_flipped = x[0] ^ p
-            t = (x[0] ^ x[i]) & p
-            if i == 0:
-                x[0] = torch.where(flip, x0_flipped, x[0])
-            else:
-                x[0], x[i] = torch.where(flip, x0_flipped, x[0] ^ t), torch.where(flip, x[i], x[i] ^ t)
+            _reflect_or_exchange(x, i, q)
         q >>= 1
     for i in (1, 2):  # Gray encode
         x[i] = x[i] ^ x[i - 1]
@@ -110,15 +116,8 @@ def hilbert_decode(code: torch.Tensor, depth: int) -> torch.Tensor:
     x[0] = x[0] ^ t
     q = 2
     while q != (2 << (depth - 1)):  # redo the reflections and exchanges, bottom bit first
-        p = q - 1
         for i in (2, 1, 0):
-            flip = (x[i] & q) != 0
-            x0_flipped = x[0] ^ p
-            t = (x[0] ^ x[i]) & p
-            if i == 0:
-                x[0] = torch.where(flip, x0_flipped, x[0])
-            else:
-                x[0], x[i] = torch.where(flip, x0_flipped, x[0] ^ t), torch.where(flip, x[i], x[i] ^ t)
+            _reflect_or_exchange(x, i, q)
         q <<= 1
     return torch.stack(x, dim=-1)
 

@@ -61,13 +61,19 @@ body_app = console.make_app("body", "Inspect, preview and export the body model.
 app.add_typer(body_app, name="body")
 _MODEL_HELP = "'open' (the built-in open body), a SMPL/SMPL-H/SMPL-X .pkl/.npz file, or a folder of them"
 _POSE_HELP = "named pose: tpose, apose, sit, walk"
+# The body commands share these options (a typer default is a plain value and may serve several commands).
+_MODEL_OPTION = typer.Option("open", "--model", help=_MODEL_HELP)
+_GENDER_OPTION = typer.Option("neutral", "--gender", help="neutral, male or female")
+_FAMILY_OPTION = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)")
+_POSE_OPTION = typer.Option("tpose", "--pose", help=_POSE_HELP)
+_BETAS_OPTION = typer.Option("", "--betas", help="comma-separated shape coefficients, e.g. '1.5,-0.5'")
 
 
 @body_app.command("info")
 def body_info_command(
-    model: str = typer.Option("open", "--model", help=_MODEL_HELP),
-    gender: str = typer.Option("neutral", "--gender", help="neutral, male or female"),
-    family: str = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)"),
+    model: str = _MODEL_OPTION,
+    gender: str = _GENDER_OPTION,
+    family: str = _FAMILY_OPTION,
 ) -> None:
     """Show a body model: family, vertices, faces, joints, betas, licence."""
     from hoilgen.body import load_body_model
@@ -79,11 +85,11 @@ def body_info_command(
 @body_app.command("preview")
 def body_preview_command(
     out: Path = typer.Option(..., "--out", help="PNG file to write"),
-    model: str = typer.Option("open", "--model", help=_MODEL_HELP),
-    gender: str = typer.Option("neutral", "--gender", help="neutral, male or female"),
-    family: str = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)"),
-    pose: str = typer.Option("tpose", "--pose", help=_POSE_HELP),
-    betas: str = typer.Option("", "--betas", help="comma-separated shape coefficients, e.g. '1.5,-0.5'"),
+    model: str = _MODEL_OPTION,
+    gender: str = _GENDER_OPTION,
+    family: str = _FAMILY_OPTION,
+    pose: str = _POSE_OPTION,
+    betas: str = _BETAS_OPTION,
 ) -> None:
     """Draw the posed body, coloured by part with its joints, front and side views, into a PNG."""
     from hoilgen.body import load_body_model, preview
@@ -95,11 +101,11 @@ def body_preview_command(
 @body_app.command("export")
 def body_export_command(
     out: Path = typer.Option(..., "--out", help="PLY file to write"),
-    model: str = typer.Option("open", "--model", help=_MODEL_HELP),
-    gender: str = typer.Option("neutral", "--gender", help="neutral, male or female"),
-    family: str = typer.Option(None, "--family", help="smpl, smplh or smplx (picks the file inside a folder)"),
-    pose: str = typer.Option("tpose", "--pose", help=_POSE_HELP),
-    betas: str = typer.Option("", "--betas", help="comma-separated shape coefficients, e.g. '1.5,-0.5'"),
+    model: str = _MODEL_OPTION,
+    gender: str = _GENDER_OPTION,
+    family: str = _FAMILY_OPTION,
+    pose: str = _POSE_OPTION,
+    betas: str = _BETAS_OPTION,
 ) -> None:
     """Write the posed body as a PLY mesh coloured by part (vertex and face colours, part ids)."""
     from hoilgen.body import load_body_model, preview
