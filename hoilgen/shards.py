@@ -467,6 +467,8 @@ def open_shard(path: str | os.PathLike[str]) -> Shard:
     path = Path(path)
     if not path.is_dir():
         raise UserError(f"{path} is not a hoil shard: no such directory")
+    if not (path / "zarr.json").is_file():
+        raise UserError(f"{path} is not a hoil shard: no zarr.json (not a Zarr v3 group)")
     try:
         group = zarr.open_group(path, mode="r", zarr_format=3)
         attrs = dict(group.attrs)

@@ -227,7 +227,7 @@ def test_open_shard_rejects_what_is_not_a_readable_shard(tmp_path):
     with pytest.raises(UserError, match="is not a hoil shard: no such directory"):
         open_shard(tmp_path / "missing")
     (tmp_path / "plain").mkdir()
-    with pytest.raises(UserError, match="is not a hoil shard"):
+    with pytest.raises(UserError, match="is not a hoil shard: no zarr.json"):
         open_shard(tmp_path / "plain")
     zarr.open_group(tmp_path / "other.zarr", mode="w").attrs["format"] = "something"
     with pytest.raises(UserError, match="format attribute is 'something'"):
