@@ -63,7 +63,7 @@ class _Evil:
 
 def test_refuses_code_truncation_and_garbage(tmp_path):
     (tmp_path / "evil.p").write_bytes(pickle.dumps({"x": _Evil()}))
-    with pytest.raises(UserError, match="posix.system is not allowed|nt.system is not allowed"):
+    with pytest.raises(UserError, match="asks for (posix|nt).system"):
         joblib_pickle.load(tmp_path / "evil.p")
     data = dump_joblib(CONTENT, tmp_path / "ok.p").read_bytes()
     (tmp_path / "cut.p").write_bytes(data[: len(data) // 2])

@@ -1,22 +1,39 @@
-"""A restricted unpickler for body-model files: numpy arrays, scipy sparse matrices, chumpy arrays.
+"""A strict unpickler for data files: numpy arrays, plain containers, scipy sparse and chumpy arrays.
 
-SMPL-family ``.pkl`` files (and object arrays inside ``.npz`` files) are pickles, and a pickle
-can run any code while it loads. This unpickler resolves only the few globals those files use:
+SMPL-family ``.pkl`` files, dataset pickles and the object arrays inside ``.npy`` / ``.npz``
+files are pickles, and a pickle is a program: GLOBAL names any callable, REDUCE / NEWOBJ / INST /
+OBJ call it, and BUILD / SETITEMS / APPENDS call methods of whatever object they meet (a
+``numpy.memmap`` opened ``w+`` writes any file that way). This pure-Python machine keeps only
+what data needs:
 
-- numpy's array, dtype and scalar reconstructors (the real ones: they only build arrays);
-- ``set`` / ``frozenset`` and the latin-1 string encoder that protocol-2 pickles use for bytes;
-- scipy sparse matrices and chumpy arrays, as inert stand-ins that record their pickled state.
+- a global resolves to an inert :class:`_Global` token, never to the real object, and only for the
+  names in ``_GLOBALS`` (numpy's array, dtype and scalar reconstructors; set, frozenset, complex,
+  slice, OrderedDict; the latin-1 encoder; copyreg's reconstructor) and the class names of scipy
+  sparse matrices and chumpy arrays; any other global refuses the file before anything runs;
+- REDUCE runs only our own versions of those reconstructors: arrays are rebuilt from the bytes
+  given, after checking that shape x itemsize equals their length (an object array's item count
+  equals its list's); dtypes from a plain type code, refusing pickled states that claim Python
+  objects, fields or sub-arrays; NEWOBJ and copyreg make only inert stand-ins;
+- BUILD applies only to a stand-in or to an array or dtype just reconstructed (once); SETITEM(S)
+  only to dicts, APPEND(S) only to lists, ADDITEMS only to sets; INST, OBJ, extension codes and
+  persistent ids are refused; no read asks for more bytes than the file still holds;
+- after loading, the stand-ins become real objects explicitly (a sparse matrix from its checked
+  arrays, a chumpy array the plain numpy array it wraps; chumpy is never imported), and a bare
+  global left anywhere in the data (say, a callable inside an object array) refuses the file.
 
-After loading, the stand-ins are turned into real objects explicitly: a sparse matrix is
-constructed from its (data, indices, indptr, shape) arrays, a chumpy array becomes the plain
-numpy array it wraps (its ``x``), so neither scipy's nor chumpy's classes ever see the pickled
-state, and chumpy is never imported. Any other global refuses the file before anything runs.
+Every refusal or corrupt stream is one :class:`UserError` line naming the file and what it is.
 """
 
 from __future__ import annotations
 
 import codecs
+import io
+import os
 import pickle
+import re
+import struct
+from collections import OrderedDict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -24,32 +41,45 @@ import numpy as np
 
 from hoilgen.errors import UserError
 
-try:  # numpy >= 2 moved its internals to numpy._core; old pickles still name numpy.core
-    from numpy._core import multiarray as _multiarray
-    from numpy._core import numeric as _numeric
-except ImportError:  # pragma: no cover - numpy < 2
-    from numpy.core import multiarray as _multiarray
-    from numpy.core import numeric as _numeric
+ALLOWED_KINDS = "numpy arrays, plain Python containers, scipy sparse matrices and chumpy arrays"
 
-ALLOWED_KINDS = "numpy arrays, scipy sparse matrices and chumpy arrays"
+_MULTIARRAY = ("numpy.core.multiarray", "numpy._core.multiarray")
+_BUILTINS = ("builtins", "__builtin__")
+_GLOBALS: dict[tuple[str, str], str] = {
+    ("numpy", "ndarray"): "ndarray",
+    ("numpy", "dtype"): "dtype",
+    **{(m, "_reconstruct"): "reconstruct" for m in _MULTIARRAY},
+    **{(m, "scalar"): "scalar" for m in _MULTIARRAY},
+    **{(m, "_frombuffer"): "frombuffer" for m in ("numpy.core.numeric", "numpy._core.numeric")},
+    **{(b, name): name for b in _BUILTINS for name in ("set", "frozenset", "complex", "slice", "object")},
+    ("collections", "OrderedDict"): "OrderedDict",
+    ("copyreg", "_reconstructor"): "reconstructor",
+    ("copy_reg", "_reconstructor"): "reconstructor",
+    ("_codecs", "encode"): "encode",
+}
+_DTYPE_CODE = re.compile(r"[?biufcSUVO]\d*")
+_PLAIN_TYPES = (str, bytes, bytearray, int, float, complex, bool, type(None))
 
 
-class _Stub:
-    """An inert stand-in for a whitelisted class: keeps whatever state the pickle gives it."""
+@dataclass(frozen=True)
+class _Global:
+    """What an allowed GLOBAL pushes: a name and its role, never the object it names."""
+
+    module: str
+    name: str
+    role: Any  # a _GLOBALS role, or the stand-in class NEWOBJ makes
+
+    def __str__(self) -> str:
+        return f"{self.module}.{self.name}"
+
+
+class Stub:
+    """An inert stand-in for an allowed class: keeps whatever state the pickle gives it."""
 
     state: Any = None
 
-    def __new__(cls, *args: Any, **kwargs: Any) -> _Stub:
-        return super().__new__(cls)
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        pass
-
-    def __setstate__(self, state: Any) -> None:
-        self.state = state
-
-
-class _SparseStub(_Stub):
+class _SparseStub(Stub):
     fmt = ""
 
 
@@ -65,155 +95,425 @@ class _CooStub(_SparseStub):
     fmt = "coo"
 
 
-class _ChumpyStub(_Stub):
+class _ChumpyStub(Stub):
     pass
 
 
-def _reconstructor(cls: Any, base: Any, state: Any) -> _Stub:
-    """``copy_reg._reconstructor`` restricted to the stand-ins (protocol 0/1 pickles use it)."""
-    if not (isinstance(cls, type) and issubclass(cls, _Stub)) or base is not object or state is not None:
-        raise pickle.UnpicklingError("copy_reg._reconstructor used on something other than a model array")
-    return cls()
+class _DtypeSpec:
+    """A pickled ``numpy.dtype``: its type code and (after BUILD) its state, turned into a dtype on use."""
+
+    def __init__(self, code: str) -> None:
+        self.code = code
+        self.state: Any = None
+        self.dtype: np.dtype | None = None
 
 
-def _encode(text: Any, encoding: str = "utf-8") -> bytes:
-    """``_codecs.encode`` as protocol-2 pickles use it for bytes: a str to its latin-1 bytes."""
-    if not isinstance(text, str) or codecs.lookup(encoding).name not in ("latin-1", "iso8859-1", "utf-8"):
-        raise pickle.UnpicklingError("_codecs.encode used on something other than a byte string")
-    return text.encode(encoding)
-
-
-_NUMPY_GLOBALS = {
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
-    ("numpy.core.multiarray", "_reconstruct"): _multiarray._reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): _multiarray._reconstruct,
-    ("numpy.core.multiarray", "scalar"): _multiarray.scalar,
-    ("numpy._core.multiarray", "scalar"): _multiarray.scalar,
-    ("numpy.core.numeric", "_frombuffer"): _numeric._frombuffer,
-    ("numpy._core.numeric", "_frombuffer"): _numeric._frombuffer,
-}
-_PLAIN_GLOBALS = {
-    ("builtins", "set"): set,
-    ("__builtin__", "set"): set,
-    ("builtins", "frozenset"): frozenset,
-    ("__builtin__", "frozenset"): frozenset,
-    ("builtins", "object"): object,
-    ("__builtin__", "object"): object,
-    ("copyreg", "_reconstructor"): _reconstructor,
-    ("copy_reg", "_reconstructor"): _reconstructor,
-    ("_codecs", "encode"): _encode,
-}
 _SPARSE_STUBS = {"csc": _CscStub, "csr": _CsrStub, "coo": _CooStub}
 
 
-class _RestrictedUnpickler(pickle.Unpickler):
-    def __init__(self, file: IO[bytes], source: str) -> None:
-        super().__init__(file, encoding="latin1")
-        self.source = source
+def _describe(obj: Any) -> str:
+    if isinstance(obj, _Global):
+        return str(obj)
+    return "a numpy.dtype" if isinstance(obj, _DtypeSpec) else f"a {type(obj).__module__}.{type(obj).__qualname__}"
 
-    def find_class(self, module: str, name: str) -> Any:
-        found = _NUMPY_GLOBALS.get((module, name)) or _PLAIN_GLOBALS.get((module, name))
-        if found is not None:
-            return found
-        if module == "chumpy" or module.startswith("chumpy."):
-            return _ChumpyStub
-        if module == "scipy.sparse" or module.startswith("scipy.sparse."):
-            stub = _SPARSE_STUBS.get(name.split("_")[0]) if name.endswith(("_matrix", "_array")) else None
-            if stub is not None:
-                return stub
-        raise UserError(
-            f"{self.source}: refusing to load: the pickle asks for {module}.{name}; "
-            f"body-model files may only hold {ALLOWED_KINDS}"
-        )
+
+class _Stream:
+    """The file as the unpickler sees it: no read asks for more bytes than remain (when known)."""
+
+    def __init__(self, file: IO[bytes], unpickler: DataUnpickler) -> None:
+        self.file = file
+        self.unpickler = unpickler
+        self.size = _size_of(file)
+
+    def remaining(self) -> int | None:
+        return None if self.size is None else self.size - self.file.tell()
+
+    def _check(self, n: int) -> None:
+        left = self.remaining()
+        if left is not None and n > left:
+            raise self.unpickler.corrupt(f"truncated or corrupt: {n} bytes claimed where {left} remain")
+
+    def read(self, n: int = -1) -> bytes:
+        if n >= 0:
+            self._check(n)
+        return self.file.read(n)
+
+    def readinto(self, buffer: Any) -> int:
+        return self.file.readinto(buffer)
+
+    def readline(self) -> bytes:
+        return self.file.readline()
+
+
+def _size_of(file: IO[bytes]) -> int | None:
+    if isinstance(file, io.BytesIO):
+        return len(file.getbuffer())
+    try:
+        return os.fstat(file.fileno()).st_size
+    except (AttributeError, OSError, io.UnsupportedOperation):
+        return None
+
+
+class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opcode can be checked
+    """The strict unpickler (see the module docstring); :meth:`load_data` is its entry point.
+
+    ``source`` names the file in errors, ``what`` says what it is ("body-model file",
+    "dataset file"). Subclasses add globals through ``extra_globals`` and handle BUILD on their
+    own stand-ins in :meth:`build_stub`.
+    """
+
+    dispatch = dict(pickle._Unpickler.dispatch)
+    extra_globals: dict[tuple[str, str], Any] = {}
+
+    def __init__(self, file: IO[bytes], source: str, what: str) -> None:
+        self.stream = _Stream(file, self)
+        super().__init__(self.stream, encoding="latin1")
+        self.source, self.what = source, what
+        self._fresh: dict[int, Any] = {}  # arrays and dtypes reconstructed, not yet BUILT
+
+    def refuse(self, reason: str) -> UserError:
+        return UserError(f"{self.source}: refusing to load this {self.what}: {reason}")
+
+    def corrupt(self, reason: str) -> UserError:
+        return UserError(f"{self.source}: not a readable {self.what} ({reason})")
+
+    def load_data(self) -> Any:
+        """Unpickle one object and turn its stand-ins into real objects."""
+        try:
+            return self.materialise(self.load(), {})
+        except UserError:
+            raise
+        except Exception as exc:  # anything a corrupt untrusted stream can raise while loading
+            raise self.corrupt("truncated or corrupt: " + " ".join(f"{type(exc).__name__}: {exc}".split())) from None
+
+    # -- globals and calls ----------------------------------------------------------------
+
+    def find_class(self, module: str, name: str) -> _Global:
+        key = (module, name)
+        role = _GLOBALS.get(key) or self.extra_globals.get(key)
+        if role is None and (module == "chumpy" or module.startswith("chumpy.")):
+            role = _ChumpyStub
+        if role is None and (module == "scipy.sparse" or module.startswith("scipy.sparse.")):
+            role = _SPARSE_STUBS.get(name.split("_")[0]) if name.endswith(("_matrix", "_array")) else None
+        if role is None:
+            raise self.refuse(f"the pickle asks for {module}.{name}, which is not allowed: a {self.what} may only hold {ALLOWED_KINDS}")
+        return _Global(module, name, role)
+
+    def _load_reduce(self) -> None:
+        args = self.stack.pop()
+        func = self.stack[-1]
+        call = self._REDUCERS.get(func.role) if isinstance(func, _Global) and isinstance(func.role, str) else None
+        if call is None:
+            raise self.refuse(f"it calls {_describe(func)} (REDUCE)")
+        if not isinstance(args, tuple):
+            raise self.corrupt(f"the arguments of {func} are not a tuple")
+        self.stack[-1] = call(self, *args)
+
+    def _new_stub(self, cls: Any, opcode: str) -> Stub:
+        if not (isinstance(cls, _Global) and isinstance(cls.role, type) and issubclass(cls.role, Stub)):
+            raise self.refuse(f"it applies {opcode} to {_describe(cls)}")
+        return cls.role()
+
+    def _load_newobj(self) -> None:
+        self.stack.pop()  # the stand-ins take no arguments
+        self.stack[-1] = self._new_stub(self.stack[-1], "NEWOBJ")
+
+    def _load_newobj_ex(self) -> None:
+        del self.stack[-2:]
+        self.stack[-1] = self._new_stub(self.stack[-1], "NEWOBJ_EX")
+
+    def _load_inst(self) -> None:
+        module = self.readline()[:-1].decode("ascii", "replace")
+        name = self.readline()[:-1].decode("ascii", "replace")
+        raise self.refuse(f"it applies INST to {module}.{name}")
+
+    def _load_obj(self) -> None:
+        args = self.pop_mark()
+        raise self.refuse(f"it applies OBJ to {_describe(args[0]) if args else 'nothing'}")
+
+    def _refuse_ext(self) -> None:
+        raise self.refuse("it uses copyreg extension codes (EXT1/EXT2/EXT4)")
 
     def persistent_load(self, pid: Any) -> Any:
-        raise UserError(f"{self.source}: refusing to load: the pickle uses persistent ids")
+        raise self.refuse("the pickle uses persistent ids")
+
+    # -- opcodes that mutate what is on the stack -----------------------------------------
+
+    def _load_build(self) -> None:
+        state = self.stack.pop()
+        inst = self.stack[-1]
+        if isinstance(inst, Stub):
+            self.build_stub(inst, state)
+        elif self._fresh.get(id(inst)) is inst:
+            del self._fresh[id(inst)]
+            if isinstance(inst, _DtypeSpec):
+                inst.state = state
+            else:
+                self._fill_array(inst, state)
+        else:
+            raise self.refuse(f"it applies BUILD to {_describe(inst)}")
+
+    def build_stub(self, stub: Stub, state: Any) -> None:
+        """BUILD on a stand-in: keep the state (subclasses read their own stand-ins here)."""
+        stub.state = state
+
+    def _target(self, allowed: tuple[type, ...], opcode: str) -> Any:
+        target = self.stack[-1]
+        if type(target) not in allowed:
+            raise self.refuse(f"it applies {opcode} to {_describe(target)}")
+        return target
+
+    def _load_setitem(self) -> None:
+        value = self.stack.pop()
+        key = self.stack.pop()
+        self._target((dict, OrderedDict), "SETITEM")[key] = value
+
+    def _load_setitems(self) -> None:
+        items = self.pop_mark()
+        target = self._target((dict, OrderedDict), "SETITEMS")
+        for i in range(0, len(items), 2):
+            target[items[i]] = items[i + 1]
+
+    def _load_append(self) -> None:
+        value = self.stack.pop()
+        self._target((list,), "APPEND").append(value)
+
+    def _load_appends(self) -> None:
+        items = self.pop_mark()
+        self._target((list,), "APPENDS").extend(items)
+
+    def _load_additems(self) -> None:
+        items = self.pop_mark()
+        self._target((set,), "ADDITEMS").update(items)
+
+    def _load_bytearray8(self) -> None:
+        """BYTEARRAY8 without allocating the claimed size first (reads are bounded by the file)."""
+        (n,) = struct.unpack("<Q", self.read(8))
+        self.append(bytearray(self.read(n)))
+
+    # -- the reconstructors REDUCE may run --------------------------------------------------
+
+    def _fresh_value(self, value: Any) -> Any:
+        self._fresh[id(value)] = value
+        return value
+
+    def _r_reconstruct(self, cls: Any, shape: Any = None, code: Any = None) -> np.ndarray:
+        if not (isinstance(cls, _Global) and cls.role == "ndarray"):
+            raise self.refuse(f"it reconstructs {_describe(cls)}; only plain numpy arrays are allowed")
+        return self._fresh_value(np.empty(0, np.uint8))
+
+    def _r_dtype(self, code: Any, align: Any = False, copy: Any = True) -> _DtypeSpec:
+        if isinstance(code, bytes):
+            code = code.decode("latin1")
+        if not (isinstance(code, str) and _DTYPE_CODE.fullmatch(code)):
+            raise self.refuse(f"it asks for dtype {code!r}; only plain numeric, text and object dtypes are allowed")
+        return self._fresh_value(_DtypeSpec(code))
+
+    def dtype_of(self, value: Any) -> np.dtype:
+        """The numpy dtype a pickled dtype stands for, its state checked (see the module docstring)."""
+        if not isinstance(value, _DtypeSpec):
+            raise self.refuse(f"it gives {_describe(value)} where a dtype belongs")
+        if value.dtype is None:
+            value.dtype = self._checked_dtype(value.code, value.state)
+        return value.dtype
+
+    def _checked_dtype(self, code: str, state: Any) -> np.dtype:
+        base = np.dtype(code)
+        if state is None:
+            return base
+        if not (isinstance(state, tuple) and len(state) in (8, 9) and state[0] in (3, 4)):
+            raise self.refuse(f"a {base} dtype has an unreadable pickled state")
+        order, subarray, names, fields, elsize, _, flags = state[1:8]
+        if subarray is not None or names is not None or fields is not None or (len(state) == 9 and state[8] is not None):
+            raise self.refuse(f"a {base} dtype claims fields, sub-arrays or metadata; only plain dtypes are allowed")
+        if order not in ("<", ">", "|", "=") or not isinstance(elsize, int) or not isinstance(flags, int):
+            raise self.refuse(f"a {base} dtype has an unreadable pickled state")
+        if bool(flags & 1) != base.hasobject:  # NPY_ITEM_REFCOUNT: "holds Python objects"
+            raise self.refuse(f"a {base} dtype's pickled state claims it {'does not hold' if base.hasobject else 'holds'} Python objects")
+        if base.kind in "SUV" and elsize > 0:
+            base = np.dtype(f"{base.kind}{elsize // 4 if base.kind == 'U' else elsize}")
+        return base.newbyteorder(order) if order in "<>" and base.byteorder != "|" else base
+
+    def shape_of(self, value: Any) -> tuple[int, ...]:
+        if not (isinstance(value, tuple) and all(type(n) is int and n >= 0 for n in value)):
+            raise self.corrupt(f"an array shape {value!r} is not a tuple of sizes")
+        return value
+
+    def _fill_array(self, array: np.ndarray, state: Any) -> None:
+        if not isinstance(state, tuple) or len(state) not in (4, 5) or (len(state) == 5 and state[0] != 1):
+            raise self.corrupt("an array has an unreadable pickled state")
+        shape, dtype_value, fortran, data = state[-4:]
+        shape, dtype = self.shape_of(shape), self.dtype_of(dtype_value)
+        count = int(np.prod(shape, dtype=object))
+        if dtype.hasobject:
+            if not isinstance(data, list) or len(data) != count:
+                raise self.corrupt(f"an object array claims {count} items but lists {len(data) if isinstance(data, list) else 'none'}")
+        else:
+            data = data.encode("latin1") if isinstance(data, str) else data
+            if not isinstance(data, (bytes, bytearray)) or len(data) != count * dtype.itemsize:
+                given = len(data) if isinstance(data, (bytes, bytearray)) else 0
+                raise self.corrupt(f"an array claims {count * dtype.itemsize} bytes but holds {given}")
+        array.__setstate__((1, shape, dtype, bool(fortran), bytes(data) if isinstance(data, bytearray) else data))
+
+    def _r_scalar(self, dtype_value: Any, data: Any = None) -> np.generic:
+        dtype = self.dtype_of(dtype_value)
+        if dtype.hasobject:
+            raise self.refuse("it holds an object scalar; scalars must be numeric or text")
+        data = data.encode("latin1") if isinstance(data, str) else data
+        if not isinstance(data, bytes) or len(data) != dtype.itemsize:
+            raise self.corrupt(f"a {dtype} scalar claims {dtype.itemsize} bytes but holds another amount")
+        return np.frombuffer(data, dtype=dtype, count=1)[0]
+
+    def _r_frombuffer(self, buffer: Any, dtype_value: Any, shape: Any, order: Any = "C") -> np.ndarray:
+        dtype, shape = self.dtype_of(dtype_value), self.shape_of(shape)
+        count = int(np.prod(shape, dtype=object))
+        if dtype.hasobject or not isinstance(buffer, (bytes, bytearray)) or order not in ("C", "F"):
+            raise self.refuse("it rebuilds an array from a buffer that is not plain numeric bytes")
+        if len(buffer) != count * dtype.itemsize:
+            raise self.corrupt(f"an array claims {count * dtype.itemsize} bytes but holds {len(buffer)}")
+        return np.frombuffer(buffer, dtype=dtype).reshape(shape, order=order)
+
+    def _r_set(self, items: Any = ()) -> set:
+        if not isinstance(items, (list, tuple)):
+            raise self.corrupt("a set is not built from a list")
+        return set(items)
+
+    def _r_frozenset(self, items: Any = ()) -> frozenset:
+        return frozenset(self._r_set(items))
+
+    def _r_complex(self, real: Any = 0.0, imag: Any = 0.0) -> complex:
+        if not all(type(v) in (int, float) for v in (real, imag)):
+            raise self.corrupt("a complex number is not built from two numbers")
+        return complex(real, imag)
+
+    def _r_slice(self, *bounds: Any) -> slice:
+        if not (1 <= len(bounds) <= 3 and all(v is None or type(v) is int for v in bounds)):
+            raise self.corrupt("a slice is not built from integers")
+        return slice(*bounds)
+
+    def _r_ordered_dict(self, *args: Any) -> OrderedDict:
+        if args:
+            raise self.corrupt("an OrderedDict is built with arguments")
+        return OrderedDict()
+
+    def _r_encode(self, text: Any, encoding: str = "utf-8") -> bytes:
+        """``_codecs.encode`` as protocol-0..2 pickles use it for bytes: a str to its latin-1 bytes."""
+        if not isinstance(text, str) or not isinstance(encoding, str) or codecs.lookup(encoding).name not in ("latin-1", "iso8859-1", "utf-8"):
+            raise self.refuse("it calls _codecs.encode on something other than a byte string")
+        return text.encode(encoding)
+
+    def _r_reconstructor(self, cls: Any, base: Any, state: Any) -> Stub:
+        """``copyreg._reconstructor`` (protocol 0/1) restricted to the stand-ins."""
+        if not (isinstance(base, _Global) and base.role == "object") or state is not None:
+            raise self.refuse(f"it calls copyreg._reconstructor on {_describe(cls)}")
+        return self._new_stub(cls, "copyreg._reconstructor")
+
+    _REDUCERS = {
+        "reconstruct": _r_reconstruct, "dtype": _r_dtype, "scalar": _r_scalar, "frombuffer": _r_frombuffer,
+        "set": _r_set, "frozenset": _r_frozenset, "complex": _r_complex, "slice": _r_slice,
+        "OrderedDict": _r_ordered_dict, "encode": _r_encode, "reconstructor": _r_reconstructor,
+    }
+
+    # -- after loading: stand-ins to real objects, nothing but data left ---------------------
+
+    def materialise(self, obj: Any, done: dict[int, Any]) -> Any:
+        """``obj`` with the stand-ins replaced by real objects (shared references stay shared)."""
+        key = id(obj)
+        if key in done:
+            return done[key]
+        kind = type(obj)
+        if isinstance(obj, _SparseStub):
+            out: Any = self._sparse_from_state(obj, done)
+        elif isinstance(obj, _ChumpyStub):
+            out = self._array_from_chumpy(obj, done)
+        elif isinstance(obj, _DtypeSpec):
+            out = self.dtype_of(obj)
+        elif kind in (dict, OrderedDict):
+            out = kind((self.materialise(k, done), self.materialise(v, done)) for k, v in obj.items())
+        elif kind in (list, tuple, set, frozenset):
+            out = kind(self.materialise(v, done) for v in obj)
+        elif kind is np.ndarray and obj.dtype.hasobject:
+            out = np.empty(obj.shape, dtype=object)
+            for index, value in np.ndenumerate(obj):
+                out[index] = self.materialise(value, done)
+        elif kind is slice:
+            out = slice(*(self.materialise(v, done) for v in (obj.start, obj.stop, obj.step)))
+        elif kind is np.ndarray or kind in _PLAIN_TYPES or (isinstance(obj, np.generic) and not isinstance(obj, np.object_)):
+            out = obj
+        else:
+            out = self.materialise_other(obj)
+        done[key] = out
+        return out
+
+    def materialise_other(self, obj: Any) -> Any:
+        """A value of no data type (a bare global, a stand-in of a subclass): refused."""
+        raise self.refuse(f"the data holds {_describe(obj)} itself, which is not data")
+
+    def _state_dict(self, stub: Stub, what: str) -> dict:
+        state = stub.state
+        if isinstance(state, tuple) and len(state) == 2 and isinstance(state[0], dict):
+            state = state[0]  # (dict state, slot state)
+        if not isinstance(state, dict):
+            raise self.corrupt(f"a pickled {what} has no readable state")
+        return state
+
+    def _sparse_from_state(self, stub: _SparseStub, done: dict[int, Any]) -> Any:
+        import scipy.sparse as sp  # scipy is only needed when a file holds sparse matrices
+
+        state = {k: self.materialise(v, done) for k, v in self._state_dict(stub, "sparse matrix").items()}
+        try:
+            shape = tuple(int(n) for n in state.get("_shape", state.get("shape")))
+            if stub.fmt == "coo":
+                coords = state.get("coords") or (state["row"], state["col"])
+                rows, cols = (np.asarray(c) for c in coords)
+                return sp.coo_matrix((np.asarray(state["data"]), (rows, cols)), shape=shape)
+            build = sp.csc_matrix if stub.fmt == "csc" else sp.csr_matrix
+            matrix = build((np.asarray(state["data"]), np.asarray(state["indices"]), np.asarray(state["indptr"])), shape=shape)
+            matrix.check_format(full_check=True)  # indices in range: scipy's kernels do not check them
+            return matrix
+        except (KeyError, TypeError, ValueError) as exc:
+            raise self.corrupt(f"a pickled {stub.fmt} sparse matrix is malformed: {exc}") from None
+
+    def _array_from_chumpy(self, stub: _ChumpyStub, done: dict[int, Any]) -> np.ndarray:
+        state = self._state_dict(stub, "chumpy array")
+        if "x" not in state:
+            raise UserError(
+                f"{self.source}: the file holds a chumpy expression, not a plain chumpy array; "
+                "save the model with numpy arrays (e.g. np.array(value)) and try again"
+            )
+        value = self.materialise(state["x"], done)
+        if not isinstance(value, np.ndarray) or value.dtype.hasobject:
+            raise self.corrupt("a pickled chumpy array does not wrap a numeric numpy array")
+        return value
 
 
-def restricted_load(file: IO[bytes], source: str) -> Any:
-    """Unpickle one object from ``file`` with the restricted unpickler, stand-ins made real.
+_OVERRIDES = {
+    pickle.REDUCE: DataUnpickler._load_reduce, pickle.NEWOBJ: DataUnpickler._load_newobj,
+    pickle.NEWOBJ_EX: DataUnpickler._load_newobj_ex, pickle.INST: DataUnpickler._load_inst,
+    pickle.OBJ: DataUnpickler._load_obj, pickle.BUILD: DataUnpickler._load_build,
+    pickle.SETITEM: DataUnpickler._load_setitem, pickle.SETITEMS: DataUnpickler._load_setitems,
+    pickle.APPEND: DataUnpickler._load_append, pickle.APPENDS: DataUnpickler._load_appends,
+    pickle.ADDITEMS: DataUnpickler._load_additems, pickle.BYTEARRAY8: DataUnpickler._load_bytearray8,
+    pickle.EXT1: DataUnpickler._refuse_ext, pickle.EXT2: DataUnpickler._refuse_ext, pickle.EXT4: DataUnpickler._refuse_ext,
+}
+DataUnpickler.dispatch.update({opcode[0]: fn for opcode, fn in _OVERRIDES.items()})
 
-    ``source`` names the file in error messages. A refused global, a truncated or corrupt
-    stream, or a malformed sparse / chumpy payload is a :class:`UserError`.
+
+def restricted_load(file: IO[bytes], source: str, what: str = "body-model file") -> Any:
+    """One object unpickled from ``file`` by :class:`DataUnpickler`, stand-ins made real.
+
+    ``source`` names the file in error messages and ``what`` says what it is. A refused
+    global or opcode, a truncated or corrupt stream, or a malformed sparse / chumpy payload is a
+    :class:`UserError`.
     """
-    try:
-        loaded = _RestrictedUnpickler(file, source).load()
-        return _materialise(loaded, {})
-    except UserError:
-        raise
-    except Exception as exc:  # anything a corrupt untrusted stream can raise while loading
-        raise UserError(f"{source}: not a readable body-model pickle (truncated or corrupt: {exc})") from None
+    return DataUnpickler(file, source, what).load_data()
 
 
-def load_pickle(path: str | Path) -> Any:
+def load_pickle(path: str | Path, what: str = "body-model file") -> Any:
     """The object in the pickle file ``path``, through :func:`restricted_load`."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
-            return restricted_load(f, str(path))
+            return restricted_load(f, str(path), what)
     except OSError as exc:
         raise UserError(f"{path}: cannot read ({exc.strerror or exc})") from None
-
-
-def _materialise(obj: Any, done: dict[int, Any]) -> Any:
-    """Replace the stand-ins inside ``obj`` by real objects (shared references stay shared)."""
-    key = id(obj)
-    if key in done:
-        return done[key]
-    if isinstance(obj, _SparseStub):
-        out: Any = _sparse_from_state(obj, done)
-    elif isinstance(obj, _ChumpyStub):
-        out = _array_from_chumpy(obj, done)
-    elif isinstance(obj, dict):
-        out = {k: _materialise(v, done) for k, v in obj.items()}
-    elif isinstance(obj, (list, tuple)):
-        out = type(obj)(_materialise(v, done) for v in obj)
-    elif isinstance(obj, np.ndarray) and obj.dtype.hasobject:
-        out = np.empty(obj.shape, dtype=object)
-        for index, value in np.ndenumerate(obj):
-            out[index] = _materialise(value, done)
-    else:
-        out = obj
-    done[key] = out
-    return out
-
-
-def _state_dict(stub: _Stub, what: str) -> dict:
-    state = stub.state
-    if isinstance(state, tuple) and len(state) == 2 and isinstance(state[0], dict):
-        state = state[0]  # (dict state, slot state)
-    if not isinstance(state, dict):
-        raise UserError(f"a pickled {what} has no readable state")
-    return state
-
-
-def _sparse_from_state(stub: _SparseStub, done: dict[int, Any]) -> Any:
-    import scipy.sparse as sp  # scipy is only needed when a file holds sparse matrices
-
-    state = {k: _materialise(v, done) for k, v in _state_dict(stub, "sparse matrix").items()}
-    shape = state.get("_shape", state.get("shape"))
-    try:
-        shape = tuple(int(n) for n in shape)
-        if stub.fmt == "coo":
-            coords = state.get("coords") or (state["row"], state["col"])
-            rows, cols = (np.asarray(c) for c in coords)
-            return sp.coo_matrix((np.asarray(state["data"]), (rows, cols)), shape=shape)
-        build = sp.csc_matrix if stub.fmt == "csc" else sp.csr_matrix
-        arrays = (np.asarray(state["data"]), np.asarray(state["indices"]), np.asarray(state["indptr"]))
-        return build(arrays, shape=shape)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UserError(f"a pickled {stub.fmt} sparse matrix is malformed ({exc})") from None
-
-
-def _array_from_chumpy(stub: _ChumpyStub, done: dict[int, Any]) -> np.ndarray:
-    state = _state_dict(stub, "chumpy array")
-    if "x" not in state:
-        raise UserError(
-            "the file holds a chumpy expression, not a plain chumpy array; "
-            "save the model with numpy arrays (e.g. np.array(value)) and try again"
-        )
-    value = _materialise(state["x"], done)
-    if not isinstance(value, np.ndarray) or value.dtype.hasobject:
-        raise UserError("a pickled chumpy array does not wrap a numeric numpy array")
-    return value

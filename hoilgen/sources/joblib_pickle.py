@@ -1,28 +1,28 @@
-"""Read joblib pickles (OMOMO's sequence files) safely, without joblib and without running their code.
+"""Read joblib pickles (OMOMO's sequence files, and any dataset pickle) safely, without joblib.
 
 ``joblib.dump`` writes an ordinary pickle stream in which every numpy array is replaced by a
 ``joblib.numpy_pickle.NumpyArrayWrapper`` object (array subclass, shape, order, dtype, ...); the
 array's raw bytes follow that object's BUILD opcode directly in the file. Since joblib 1.2 one
 byte giving a padding length comes first, then that many ``0xff`` bytes, so the data starts
 16-byte aligned. Arrays of Python objects are written as a nested pickle instead. A compressed
-joblib file is a zlib / gzip / bz2 / xz / lzma stream of that same content.
+joblib file is a zlib / gzip / bz2 / xz / lzma / lz4 stream of that same content.
 
-Here the stream goes through a pure-Python unpickler whose globals are limited to numpy's array
-reconstruction and to the wrapper class (replaced by an inert placeholder), so a hostile file can
-build no other object. Uncompressed files may be read lazily: arrays come back as
-:class:`ArrayRef` (file, offset, dtype, shape) that reads its bytes on demand, so indexing a
+The stream goes through the strict unpickler of :mod:`hoilgen.body.unpickle` (inert globals, no
+calls but our own array reconstructors), extended by the wrapper: its BUILD reads the raw bytes
+that follow, once the header's shape x itemsize is known to fit in what the file still holds
+(a ``numpy.memmap`` subclass is read as a plain array; nothing is ever mapped or written).
+A compressed file is inflated incrementally and refused once it passes ``MAX_INFLATED_BYTES``
+(2 GiB), before the rest is in memory. Uncompressed files may be read lazily: arrays come back
+as :class:`ArrayRef` (file, offset, dtype, shape) that reads its bytes on demand, so indexing a
 multi-gigabyte file costs only its pickle structure.
 """
 
 from __future__ import annotations
 
 import bz2
-import gzip
-import importlib
 import io
 import lzma
 import os
-import pickle
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,28 +30,19 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from hoilgen.body.unpickle import DataUnpickler, Stub
 from hoilgen.errors import UserError
 
-_WRAPPERS = {("joblib.numpy_pickle", "NumpyArrayWrapper"), ("sklearn.externals.joblib.numpy_pickle", "NumpyArrayWrapper")}
-_NUMPY_GLOBALS = {
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("numpy", "matrix"),
-    ("numpy", "memmap"),
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "scalar"),
-    ("numpy.core.numeric", "_frombuffer"),
-    ("numpy._core.numeric", "_frombuffer"),
-}
-_SAFE_BUILTINS = {("collections", "OrderedDict"), ("builtins", "slice"), ("builtins", "complex"), ("_codecs", "encode")}
+MAX_INFLATED_BYTES = 2 << 30  # a compressed joblib file may inflate to at most this many bytes
+WHAT = "dataset file"
+_CHUNK = 1 << 20
 _MAGIC = (
     (b"\x78", "zlib"),
     (b"\x1f\x8b", "gzip"),
     (b"BZ", "bz2"),
     (b"\xfd7zXZ", "xz"),
     (b"]\x00", "lzma"),
+    (b"\x04\x22\x4d\x18", "lz4"),
     (b"ZF", "old joblib zfile"),
 )
 
@@ -79,86 +70,129 @@ class ArrayRef:
         return _native(array)
 
 
-class _ArrayWrapper:
-    """Inert stand-in for ``NumpyArrayWrapper``: only carries the attributes BUILD sets."""
-
-    subclass: Any
-    shape: tuple[int, ...]
-    order: str
-    dtype: np.dtype
+class _ArrayWrapper(Stub):
+    """Inert stand-in for ``NumpyArrayWrapper``; its BUILD reads the array that follows."""
 
 
 def _native(array: np.ndarray) -> np.ndarray:
     return array if array.dtype.isnative else array.astype(array.dtype.newbyteorder("="))
 
 
-def restricted_class(module: str, name: str) -> Any:
-    """The global a joblib/numpy pickle may name, or ``UnpicklingError`` for anything else."""
-    key = (module, name)
-    if key in _WRAPPERS:
-        return _ArrayWrapper
-    if key in _NUMPY_GLOBALS:
-        if module == "numpy":
-            return getattr(np, name)
-        suffix = module.rsplit(".", 1)[1]
-        for candidate in (f"numpy._core.{suffix}", f"numpy.core.{suffix}"):  # numpy 2 first, then 1.x
-            try:
-                return getattr(importlib.import_module(candidate), name)
-            except (ImportError, AttributeError):
-                continue
-    if key in _SAFE_BUILTINS:
-        return getattr(importlib.import_module(module), name)
-    raise pickle.UnpicklingError(f"global {module}.{name} is not allowed in a data file")
+class _Unpickler(DataUnpickler):
+    """The strict unpickler plus joblib's array wrapper (and ``numpy.memmap`` as its subclass)."""
 
-
-class _Unpickler(pickle._Unpickler):  # the pure-Python unpickler, so BUILD can be intercepted
-    dispatch = pickle._Unpickler.dispatch.copy()
+    extra_globals = {
+        ("joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayWrapper,
+        ("sklearn.externals.joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayWrapper,
+        ("numpy", "memmap"): "memmap",
+    }
 
     def __init__(self, handle: BinaryIO, path: str, lazy: bool) -> None:
-        super().__init__(handle, encoding="latin1")
+        super().__init__(handle, path, WHAT)
         self._handle = handle
-        self._path = path
         self._lazy = lazy
-        self._size = os.fstat(handle.fileno()).st_size if lazy else 0
 
-    def find_class(self, module: str, name: str) -> Any:
-        return restricted_class(module, name)
+    def build_stub(self, stub: Stub, state: Any) -> None:
+        if isinstance(stub, _ArrayWrapper):
+            self.stack[-1] = self._read_array(state)
+        else:
+            super().build_stub(stub, state)
 
-    def _load_build(self) -> None:
-        pickle._Unpickler.load_build(self)
-        if isinstance(self.stack[-1], _ArrayWrapper):
-            self.stack[-1] = self._read_array(self.stack[-1])
-
-    dispatch[pickle.BUILD[0]] = _load_build
+    def materialise_other(self, obj: Any) -> Any:
+        return obj if isinstance(obj, ArrayRef) else super().materialise_other(obj)
 
     def _raw(self, n: int) -> bytes:
-        data = self.read(n)  # the unframer: the current frame first, then the file
+        data = self.read(n)  # the unframer: the current frame first, then the (bounded) file
         if len(data) != n:
-            raise UserError(f"{self._path}: array data is truncated (joblib file cut short?)")
+            raise self.corrupt("array data is truncated (joblib file cut short?)")
         return data
 
-    def _read_array(self, wrapper: _ArrayWrapper) -> np.ndarray | ArrayRef:
-        dtype = np.dtype(wrapper.dtype)
-        shape = tuple(int(s) for s in wrapper.shape)
-        order = "F" if getattr(wrapper, "order", "C") == "F" else "C"
+    def _read_array(self, state: Any) -> np.ndarray | ArrayRef:
+        if not isinstance(state, dict):
+            raise self.corrupt("a joblib array header is not a dict")
+        subclass = state.get("subclass")
+        if getattr(subclass, "role", None) not in ("ndarray", "memmap"):
+            raise self.refuse(f"a joblib array claims the class {subclass}; only numpy arrays are allowed")
+        dtype, shape = self.dtype_of(state.get("dtype")), self.shape_of(state.get("shape"))
+        order = "F" if state.get("order") == "F" else "C"
         if dtype.hasobject:
-            nested = _Unpickler(self._handle, self._path, lazy=False)
-            return nested.load()
-        if getattr(wrapper, "numpy_array_alignment_bytes", None) is not None:
+            return _Unpickler(self._handle, self.source, lazy=False).load()
+        if state.get("numpy_array_alignment_bytes") is not None:
             self._raw(self._raw(1)[0])
-        count = int(np.prod(shape, dtype=np.int64))
-        nbytes = count * dtype.itemsize
+        nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
         frame = self._unframer.current_frame
-        in_frame = frame is not None and frame.tell() < len(frame.getbuffer())
+        in_frame = len(frame.getbuffer()) - frame.tell() if frame is not None else 0
+        remaining = self.stream.remaining()
+        left = None if remaining is None else in_frame + remaining
+        if left is not None and nbytes > left:
+            raise self.corrupt(f"array data is truncated: a header claims {nbytes} bytes where {left} remain")
         if self._lazy and not in_frame:
             offset = self._handle.tell()
-            if offset + nbytes > self._size:
-                raise UserError(f"{self._path}: array data is truncated (joblib file cut short?)")
             self._handle.seek(offset + nbytes)
-            return ArrayRef(self._path, offset, dtype, shape, order)
-        flat = np.frombuffer(self._raw(nbytes), dtype=dtype, count=count)
+            return ArrayRef(self.source, offset, dtype, shape, order)
+        flat = np.frombuffer(self._raw(nbytes), dtype=dtype)
         array = flat.reshape(shape[::-1]).T if order == "F" else flat.reshape(shape)
         return _native(array.copy())
+
+
+def _size_text(n: int) -> str:
+    for unit, shift in (("GiB", 30), ("MiB", 20), ("KiB", 10)):
+        if n >= 1 << shift and n % (1 << shift) == 0:
+            return f"{n >> shift} {unit}"
+    return f"{n} bytes"
+
+
+class _ZlibInflater:
+    """zlib's decompressor behind the bz2 / lzma interface (``needs_input``, ``eof``, max_length)."""
+
+    def __init__(self, wbits: int) -> None:
+        self._inflater = zlib.decompressobj(wbits)
+        self.needs_input = True
+
+    @property
+    def eof(self) -> bool:
+        return self._inflater.eof
+
+    def decompress(self, data: bytes, max_length: int) -> bytes:
+        out = self._inflater.decompress(self._inflater.unconsumed_tail + data, max_length)
+        self.needs_input = not self._inflater.unconsumed_tail
+        return out
+
+
+def _inflater(kind: str, path: Path) -> Any:
+    if kind == "lz4":
+        try:
+            import lz4.frame  # optional: only lz4-compressed joblib files need it
+        except ImportError:
+            raise UserError(f"{path}: this joblib file is lz4-compressed; install the lz4 package to read it") from None
+        return lz4.frame.LZ4FrameDecompressor()
+    if kind in ("zlib", "gzip"):
+        return _ZlibInflater(zlib.MAX_WBITS | (16 if kind == "gzip" else 0))
+    if kind == "bz2":
+        return bz2.BZ2Decompressor()
+    return lzma.LZMADecompressor(lzma.FORMAT_XZ if kind == "xz" else lzma.FORMAT_ALONE)
+
+
+def _inflate(handle: BinaryIO, kind: str, path: Path) -> io.BytesIO:
+    """The decompressed content, read chunk by chunk; past ``MAX_INFLATED_BYTES`` a UserError."""
+    limit = MAX_INFLATED_BYTES
+    inflater = _inflater(kind, path)
+    out = io.BytesIO()
+    try:
+        while not inflater.eof:
+            data = handle.read(_CHUNK) if inflater.needs_input else b""
+            if inflater.needs_input and not data:
+                raise EOFError("the compressed stream ends early")
+            out.write(inflater.decompress(data, limit + 1 - out.tell()))
+            if out.tell() > limit:
+                raise UserError(
+                    f"{path}: refusing to load this {WHAT}: it inflates to more than {_size_text(limit)} "
+                    "(the cap on decompressed joblib files)"
+                )
+    except (OSError, EOFError, ValueError, RuntimeError, zlib.error, lzma.LZMAError) as exc:
+        raise UserError(f"{path}: cannot decompress this {kind} joblib file: {exc}") from None
+    out.seek(0)
+    return out
 
 
 def _open_stream(path: Path) -> tuple[BinaryIO, bool]:
@@ -168,34 +202,25 @@ def _open_stream(path: Path) -> tuple[BinaryIO, bool]:
     handle.seek(0)
     for magic, kind in _MAGIC:
         if head.startswith(magic):
-            if kind == "old joblib zfile":
-                handle.close()
-                raise UserError(f"{path}: written by joblib < 0.10 (zfile format); re-save it with a current joblib")
-            decompress = {"zlib": zlib.decompress, "gzip": gzip.decompress, "bz2": bz2.decompress}.get(kind, lzma.decompress)
-            try:
-                data = decompress(handle.read())
-            except (OSError, EOFError, ValueError, zlib.error, lzma.LZMAError) as exc:
-                raise UserError(f"{path}: cannot decompress this {kind} joblib file: {exc}") from None
-            finally:
-                handle.close()
-            return io.BytesIO(data), False
+            with handle:
+                if kind == "old joblib zfile":
+                    raise UserError(f"{path}: written by joblib < 0.10 (zfile format); re-save it with a current joblib")
+                return _inflate(handle, kind, path), False
     return handle, True
 
 
 def load(path: str | os.PathLike[str], lazy: bool = False) -> Any:
-    """The object stored in a joblib file; with ``lazy`` arrays of uncompressed files are ArrayRefs."""
+    """The object stored in a joblib (or plain pickle) file; with ``lazy`` arrays of uncompressed
+    files are ArrayRefs. Anything hostile, corrupt or over the caps is a one-line UserError."""
     p = Path(path)
     if not p.is_file():
         raise UserError(f"joblib file not found: {p}")
-    stream, is_file = _open_stream(p)
     try:
-        return _Unpickler(stream, str(p), lazy=lazy and is_file).load()
-    except UserError:
-        raise
-    except Exception as exc:  # anything a corrupt or hostile stream raises while loading
-        raise UserError(f"{p}: not a readable joblib/pickle data file ({exc})") from None
-    finally:
-        stream.close()
+        stream, is_file = _open_stream(p)
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    with stream:
+        return _Unpickler(stream, str(p), lazy=lazy and is_file).load_data()
 
 
 def materialise(value: Any) -> Any:
@@ -203,7 +228,7 @@ def materialise(value: Any) -> Any:
     if isinstance(value, ArrayRef):
         return value.read()
     if isinstance(value, dict):
-        return {k: materialise(v) for k, v in value.items()}
+        return type(value)((k, materialise(v)) for k, v in value.items())
     if isinstance(value, (list, tuple)):
         return type(value)(materialise(v) for v in value)
     return value

@@ -1,9 +1,11 @@
 """Reading a dataset release's files safely: JSON, pickles, ``.npy`` / ``.npz`` arrays, folders.
 
-Every pickle (a release's ``.pkl`` files, object arrays inside ``.npy`` / ``.npz``) goes through
-the project's restricted unpickler (:mod:`hoilgen.body.unpickle`: numpy, scipy sparse, chumpy
-only); joblib files through :mod:`hoilgen.sources.joblib_pickle`. Array files are parsed from
-their headers, so shapes can be known without loading the data. Every problem is one
+Every pickle goes through the project's strict unpickler (:mod:`hoilgen.body.unpickle`: numpy
+arrays, plain containers, scipy sparse, chumpy; nothing called, nothing written): a release's
+``.pkl`` files (plain, joblib-written or compressed) through :mod:`hoilgen.sources.joblib_pickle`,
+object arrays inside ``.npy`` / ``.npz`` directly. Array files are parsed from their headers, so
+shapes are known without loading the data, and a header claiming more bytes than its file (or
+zip member) holds is refused before anything is allocated. Every problem is one
 :class:`UserError` naming the file.
 """
 
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -18,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from hoilgen.body.unpickle import restricted_load
 from hoilgen.errors import UserError
+from hoilgen.sources import joblib_pickle
 
 
 def require_dir(path: Path, what: str) -> Path:
@@ -41,19 +46,8 @@ def read_json(path: Path) -> Any:
 
 
 def load_pickle(path: Path) -> Any:
-    """A release's pickle through the restricted unpickler; a joblib-written one through ours."""
-    from hoilgen.body.unpickle import restricted_load
-    from hoilgen.sources import joblib_pickle
-
+    """A release's pickle (plain, joblib-written or compressed), arrays read, through the strict unpickler."""
     require_file(path, "pickle file")
-    try:
-        with open(path, "rb") as f:
-            return restricted_load(f, str(path))
-    except UserError as exc:
-        if "joblib.numpy_pickle" not in str(exc):  # a joblib-written file: read it as one
-            raise
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
     return joblib_pickle.materialise(joblib_pickle.load(path))
 
 
@@ -65,17 +59,19 @@ def _npy_header(stream: Any) -> tuple[tuple[int, ...], bool, np.dtype]:
     return np.lib.format.read_array_header_2_0(stream)
 
 
-def npy_from_stream(stream: io.BufferedIOBase, where: str) -> np.ndarray:
-    """One ``.npy`` array from an open stream; object arrays go through the restricted unpickler."""
-    from hoilgen.body.unpickle import restricted_load
-
+def npy_from_stream(stream: io.BufferedIOBase, where: str, size: int) -> np.ndarray:
+    """One ``.npy`` array from an open stream of ``size`` bytes; object arrays go through the strict
+    unpickler. A header claiming more bytes than the stream holds is refused before reading."""
     try:
         shape, fortran, dtype = _npy_header(stream)
         if dtype.hasobject:
-            return restricted_load(io.BytesIO(stream.read()), where)
-        count = int(np.prod(shape, dtype=np.int64))
-        data = stream.read(count * dtype.itemsize)
-        if len(data) != count * dtype.itemsize:
+            return restricted_load(stream, where, "dataset file")
+        count = int(np.prod(shape, dtype=object))
+        nbytes, left = count * dtype.itemsize, size - stream.tell()
+        if nbytes > left:
+            raise ValueError(f"its header claims {nbytes} bytes of data where {left} remain (truncated?)")
+        data = stream.read(nbytes)
+        if len(data) != nbytes:
             raise ValueError("array data is truncated")
         flat = np.frombuffer(data, dtype=dtype, count=count)
         array = flat.reshape(shape[::-1]).T if fortran else flat.reshape(shape)
@@ -89,7 +85,7 @@ def npy_from_stream(stream: io.BufferedIOBase, where: str) -> np.ndarray:
 def load_npy(path: Path) -> np.ndarray:
     require_file(path, "array file")
     with open(path, "rb") as f:
-        return npy_from_stream(f, str(path))
+        return npy_from_stream(f, str(path), os.fstat(f.fileno()).st_size)
 
 
 def open_npy(path: Path) -> np.ndarray:
@@ -119,7 +115,7 @@ def load_npz(path: Path, keys: Iterable[str] | None = None) -> dict[str, np.ndar
         out = {}
         for key, member in wanted.items():
             with archive.open(member) as f:
-                out[key] = npy_from_stream(f, f"{path}:{key}")
+                out[key] = npy_from_stream(f, f"{path}:{key}", archive.getinfo(member).file_size)
         return out
 
 

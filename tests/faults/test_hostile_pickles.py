@@ -1,0 +1,367 @@
+"""Hostile pickles: every trick below must end in one UserError line naming the file, with nothing run or written.
+
+Each attack is a handwritten opcode stream (nothing is downloaded or pickled from live objects
+that could run): ``numpy.memmap`` opened ``w+`` and written through SETITEMS (how a data file
+could drop a ``.pth`` into site-packages), the same constructor reached through NEWOBJ,
+NEWOBJ_EX, INST and OBJ, forbidden callables (``os.system``, ``builtins.getattr``,
+``operator.attrgetter``, ``functools.partial``, ``numpy.load``), BUILD / SETITEMS on objects
+that are not plain containers, dtypes whose pickled state claims to hold Python objects,
+object arrays holding callables, array headers claiming more bytes than exist, extension codes,
+persistent ids, nested joblib pickles, and decompression bombs. Every attack is fed to the
+dataset path (``joblib_pickle.load``, ``release_files.load_pickle``, ``hoilgen render --dataset
+omomo``) and the body-model path (``load_pickle``, ``hoilgen body info``).
+"""
+
+from __future__ import annotations
+
+import bz2
+import gzip
+import lzma
+import pickle
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoilgen.body import unpickle
+from hoilgen.cli import main
+from hoilgen.errors import UserError
+from hoilgen.sources import joblib_pickle, release_files
+from tests.helpers.datasets import dump_joblib
+
+MULTIARRAY = "numpy.core.multiarray"
+F8_STATE = (3, "<", None, None, None, -1, -1, 0)
+OBJECT_STATE = (3, "|", None, None, None, -1, -1, 63)
+
+
+# ---------------------------------------------------------------------------------------------
+# A tiny pickle assembler: each helper returns the opcodes that push one value.
+
+
+def glob(module: str, name: str) -> bytes:
+    return b"c" + f"{module}\n{name}\n".encode()
+
+
+def text(value: str) -> bytes:
+    data = value.encode()
+    return b"X" + struct.pack("<I", len(data)) + data
+
+
+def raw(data: bytes) -> bytes:
+    return b"B" + struct.pack("<I", len(data)) + data
+
+
+def num(value: int) -> bytes:
+    data = pickle.encode_long(value)
+    return b"\x8a" + bytes([len(data)]) + data
+
+
+def plain(value) -> bytes:
+    """Opcodes for a small literal (None, bool, int, str, bytes, tuple, list, dict)."""
+    if value is None:
+        return b"N"
+    if isinstance(value, bool):
+        return b"\x88" if value else b"\x89"
+    if isinstance(value, int):
+        return num(value)
+    if isinstance(value, str):
+        return text(value)
+    if isinstance(value, bytes):
+        return raw(value)
+    if isinstance(value, tuple):
+        return b"(" + b"".join(plain(v) for v in value) + b"t"
+    if isinstance(value, list):
+        return b"](" + b"".join(plain(v) for v in value) + b"e"
+    if isinstance(value, dict):
+        return b"}(" + b"".join(plain(k) + plain(v) for k, v in value.items()) + b"u"
+    raise TypeError(value)
+
+
+def tup(*items: bytes) -> bytes:
+    return b"(" + b"".join(items) + b"t"
+
+
+def call(func: bytes, *args: bytes) -> bytes:
+    return func + tup(*args) + b"R"
+
+
+def dtype(spec: str, state=F8_STATE) -> bytes:
+    return call(glob("numpy", "dtype"), text(spec), b"\x89", b"\x88") + plain(state) + b"b"
+
+
+def array(spec: str, shape: tuple[int, ...], data: bytes, state=F8_STATE) -> bytes:
+    head = call(glob(MULTIARRAY, "_reconstruct"), glob("numpy", "ndarray"), plain((0,)), raw(b"b"))
+    return head + tup(num(1), plain(shape), dtype(spec, state), b"\x89", raw(data)) + b"b"
+
+
+def object_array(shape: tuple[int, ...], items: bytes) -> bytes:
+    """An object array whose state lists the values ``items`` pushes."""
+    head = call(glob(MULTIARRAY, "_reconstruct"), glob("numpy", "ndarray"), plain((0,)), raw(b"b"))
+    return head + tup(num(1), plain(shape), dtype("O8", OBJECT_STATE), b"\x89", b"](" + items + b"e") + b"b"
+
+
+def in_dict(payload: bytes) -> bytes:
+    """A protocol-4 pickle of ``{"v_template": <payload>}``."""
+    return b"\x80\x04}(" + text("v_template") + payload + b"u."
+
+
+def memmap_args(canary: str) -> bytes:
+    return text(canary) + text("uint8") + text("w+") + num(0) + plain((5,))
+
+
+def wrapper(state: dict, after: bytes = b"") -> bytes:
+    """A joblib ``NumpyArrayWrapper`` built with ``state``, then ``after`` (its data bytes)."""
+    head = glob("joblib.numpy_pickle", "NumpyArrayWrapper") + b")\x81"
+    body = b"}(" + b"".join(text(k) + v for k, v in state.items()) + b"u"
+    return head + body + b"b" + after
+
+
+def wrapper_state(spec: str, shape: tuple[int, ...], dtype_state=F8_STATE) -> dict[str, bytes]:
+    return {"subclass": glob("numpy", "ndarray"), "shape": plain(shape), "order": text("C"),
+            "dtype": dtype(spec, dtype_state), "allow_mmap": b"\x88"}
+
+
+# ---------------------------------------------------------------------------------------------
+# The corpus: name -> (bytes given the canary path, where it applies, what the error says)
+
+BOTH, JOBLIB, BODY = ("dataset", "body"), ("dataset",), ("body",)
+
+
+def _attacks() -> dict:
+    def setitems_on_memmap(c):
+        items = plain([ord(ch) for ch in "owned"])
+        return in_dict(call(glob("numpy", "memmap"), memmap_args(c)) + b"(" + call(glob("builtins", "slice"), num(0), num(5), b"N") + items + b"u")
+
+    return {
+        "memmap w+ then SETITEMS": (setitems_on_memmap, BOTH, "numpy.memmap"),
+        "memmap through NEWOBJ": (lambda c: in_dict(glob("numpy", "memmap") + tup(memmap_args(c)) + b"\x81"), BOTH, "numpy.memmap"),
+        "memmap through NEWOBJ_EX": (lambda c: in_dict(glob("numpy", "memmap") + b")" + plain({"filename": c, "mode": "w+", "shape": (5,)}) + b"\x92"), BOTH, "numpy.memmap"),
+        "memmap through INST": (lambda c: in_dict(b"(" + memmap_args(c) + b"inumpy\nmemmap\n"), BOTH, "numpy.memmap"),
+        "memmap through OBJ": (lambda c: in_dict(b"(" + glob("numpy", "memmap") + memmap_args(c) + b"o"), BOTH, "numpy.memmap"),
+        "memmap through STACK_GLOBAL": (lambda c: in_dict(text("numpy") + text("memmap") + b"\x93" + tup(memmap_args(c)) + b"R"), BOTH, "numpy.memmap"),
+        "_reconstruct of a memmap": (lambda c: in_dict(call(glob(MULTIARRAY, "_reconstruct"), glob("numpy", "memmap"), plain((0,)), raw(b"b"))), BOTH, "numpy.memmap"),
+        "os.system": (lambda c: in_dict(call(glob("os", "system"), text(f"touch {c}"))), BOTH, "os.system"),
+        "posix.system": (lambda c: in_dict(call(glob("posix", "system"), text(f"touch {c}"))), BOTH, "posix.system"),
+        "builtins.open": (lambda c: in_dict(call(glob("builtins", "open"), text(c), text("w"))), BOTH, "builtins.open"),
+        "builtins.getattr": (lambda c: in_dict(call(glob("builtins", "getattr"), glob("numpy", "ndarray"), text("tofile"))), BOTH, "builtins.getattr"),
+        "operator.attrgetter": (lambda c: in_dict(call(glob("operator", "attrgetter"), text("tofile"))), BOTH, "operator.attrgetter"),
+        "functools.partial": (lambda c: in_dict(call(glob("functools", "partial"), glob("numpy", "ndarray"))), BOTH, "functools.partial"),
+        "numpy.load of a nested pickle": (lambda c: in_dict(call(glob("numpy", "load"), text(c + ".npy"), b"N", b"\x88")), BOTH, "numpy.load"),
+        "numpy.frombuffer": (lambda c: in_dict(call(glob("numpy", "frombuffer"), raw(b"\0" * 8), text("f8"), num(2 ** 40))), BOTH, "numpy.frombuffer"),
+        "copyreg._reconstructor on ndarray": (lambda c: in_dict(call(glob("copyreg", "_reconstructor"), glob("numpy", "ndarray"), glob("builtins", "object"), b"N")), BOTH, "copyreg._reconstructor"),
+        "_codecs.encode with rot13": (lambda c: in_dict(call(glob("_codecs", "encode"), text("abc"), text("rot13"))), BOTH, "_codecs.encode"),
+        "SETITEMS on a reconstructed array": (lambda c: in_dict(array("f8", (2,), b"\0" * 16) + b"(" + num(0) + num(7) + b"u"), BOTH, "SETITEMS"),
+        "SETITEM on a dtype": (lambda c: in_dict(dtype("f8") + num(0) + num(7) + b"s"), BOTH, "SETITEM"),
+        "APPENDS on a dtype": (lambda c: in_dict(dtype("f8") + b"(" + num(1) + b"e"), BOTH, "APPENDS"),
+        "BUILD on an array twice": (lambda c: in_dict(array("f8", (1,), b"\0" * 8) + tup(num(1), plain((1,)), dtype("f8"), b"\x89", raw(b"A" * 8)) + b"b"), BOTH, "BUILD"),
+        "BUILD on a bare class": (lambda c: in_dict(glob("numpy", "ndarray") + plain((None, {"tofile": 1})) + b"b"), BOTH, "BUILD"),
+        "BUILD on the chumpy class": (lambda c: in_dict(glob("chumpy.ch", "Ch") + plain((None, {"x": 1})) + b"b"), BODY, "BUILD"),
+        "BUILD on the joblib wrapper class": (lambda c: in_dict(glob("joblib.numpy_pickle", "NumpyArrayWrapper") + plain((None, {"order": "F"})) + b"b"), JOBLIB, "BUILD"),
+        "dtype state claiming objects": (lambda c: in_dict(array("f8", (1,), b"A" * 8, OBJECT_STATE)), BOTH, "dtype"),
+        "dtype state with fields": (lambda c: in_dict(dtype("V16", (3, "|", None, ("a", "b"), {"a": (1, 0), "b": (2, 0)}, 16, 1, 0))), BOTH, "dtype"),
+        "object array holding a callable": (lambda c: in_dict(object_array((1,), glob("numpy", "dtype"))), BOTH, "numpy.dtype"),
+        "object scalar returning a callable": (lambda c: in_dict(call(glob(MULTIARRAY, "scalar"), dtype("O8", OBJECT_STATE), glob(MULTIARRAY, "_reconstruct"))), BOTH, "scalar"),
+        "object array claiming 2**40 items": (lambda c: in_dict(object_array((2 ** 40,), b"")), BOTH, "claims"),
+        "_frombuffer claiming 2**40 items": (lambda c: in_dict(call(glob("numpy.core.numeric", "_frombuffer"), raw(b"\0" * 8), dtype("f8"), plain((2 ** 40,)), text("C"))), BOTH, "claims"),
+        "array state claiming 2**40 items": (lambda c: in_dict(array("f8", (2 ** 40,), b"\0" * 8)), BOTH, "claims"),
+        "extension code": (lambda c: in_dict(b"\x82\x01"), BOTH, "extension"),
+        "persistent id": (lambda c: in_dict(text("x") + b"Q"), BOTH, "persistent"),
+        "nested joblib pickle running code": (lambda c: in_dict(wrapper(wrapper_state("O8", (1,), OBJECT_STATE), pickle.dumps(_Shell(c), protocol=2))), JOBLIB, "posix.system"),
+        "joblib header claiming 2**40 items": (lambda c: in_dict(wrapper(wrapper_state("f8", (2 ** 40,)), b"\0" * 64)), JOBLIB, "claims"),
+        "joblib wrapper in a body file": (lambda c: in_dict(wrapper(wrapper_state("f8", (1,)), b"\0" * 8)), BODY, "joblib.numpy_pickle"),
+    }
+
+
+class _Shell:
+    """Pickles as ``os.system("touch <path>")``: the classic payload."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.path}",))
+
+
+ATTACKS = _attacks()
+DATASET_CASES = [name for name, (_, where, _) in ATTACKS.items() if "dataset" in where]
+BODY_CASES = [name for name, (_, where, _) in ATTACKS.items() if "body" in where]
+
+
+def _classes_state() -> dict:
+    """Every class attribute of the two unpickler modules, to prove no file mutated them."""
+    return {(m.__name__, name): dict(vars(obj)) for m in (joblib_pickle, unpickle)
+            for name, obj in vars(m).items() if isinstance(obj, type) and obj.__module__ == m.__name__}
+
+
+def _files(root: Path) -> set[str]:
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+def _assert_refused(load, path: Path, canary: Path, fragment: str, what: str) -> None:
+    before_files, before_classes = _files(path.parent), _classes_state()
+    with pytest.raises(UserError) as err:
+        load(path)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith(str(path)), message
+    assert what in message and fragment in message, message
+    assert not canary.exists() and not Path(str(canary) + ".npy").exists()
+    assert _files(path.parent) == before_files
+    assert _classes_state() == before_classes
+
+
+@pytest.mark.parametrize("name", DATASET_CASES)
+def test_dataset_files_refuse_the_attack(tmp_path, name):
+    build, _, fragment = ATTACKS[name]
+    canary = tmp_path / "evil.pth"
+    data = build(str(canary))
+    for suffix, load in ((".p", joblib_pickle.load), (".pkl", release_files.load_pickle)):
+        path = tmp_path / f"hostile{suffix}"
+        path.write_bytes(data)
+        _assert_refused(load, path, canary, fragment, "dataset file")
+
+
+@pytest.mark.parametrize("name", BODY_CASES)
+def test_body_model_files_refuse_the_attack(tmp_path, name):
+    build, _, fragment = ATTACKS[name]
+    canary = tmp_path / "evil.pth"
+    path = tmp_path / "SMPL_NEUTRAL.pkl"
+    path.write_bytes(build(str(canary)))
+    _assert_refused(unpickle.load_pickle, path, canary, fragment, "body-model file")
+
+
+def _cli(capsys, argv) -> tuple[int, str]:
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(a) for a in argv])
+    return exit_info.value.code, capsys.readouterr().err
+
+
+def _assert_cli_refused(code: int, err: str, path: Path, canary: Path) -> None:
+    assert code == 2 and err.startswith(f"hoilgen: error: {path}: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err and not canary.exists()
+
+
+@pytest.mark.parametrize("name", DATASET_CASES)
+def test_render_of_a_hostile_omomo_release_exits_2(tmp_path, capsys, name):
+    canary = tmp_path / "evil.pth"
+    path = tmp_path / "omomo" / "data" / "train_diffusion_manip_seq_joints24.p"
+    path.parent.mkdir(parents=True)
+    path.write_bytes(ATTACKS[name][0](str(canary)))
+    out = tmp_path / "out"
+    code, err = _cli(capsys, ["render", "--dataset", "omomo", "--root", tmp_path / "omomo", "--frames", "2", "--out", out])
+    _assert_cli_refused(code, err, path, canary)
+    assert not list(out.glob("shard-*")) if out.exists() else True
+
+
+@pytest.mark.parametrize("name", BODY_CASES)
+def test_body_info_of_a_hostile_model_exits_2(tmp_path, capsys, name):
+    canary = tmp_path / "evil.pth"
+    path = tmp_path / "SMPL_NEUTRAL.pkl"
+    path.write_bytes(ATTACKS[name][0](str(canary)))
+    _assert_cli_refused(*_cli(capsys, ["body", "info", "--model", path]), path, canary)
+
+
+# ---------------------------------------------------------------------------------------------
+# Decompression bombs: inflated incrementally, refused past the cap before it is all in memory.
+
+COMPRESSORS = {
+    "zlib": lambda: zlib.compressobj(9),
+    "gzip": lambda: zlib.compressobj(9, zlib.DEFLATED, 31),
+    "bz2": lambda: bz2.BZ2Compressor(9),
+    "xz": lambda: lzma.LZMACompressor(),
+    "lzma": lambda: lzma.LZMACompressor(lzma.FORMAT_ALONE),
+}
+
+
+def _bomb(kind: str, inflated: int) -> bytes:
+    """A compressed pickle of one bytes object ``inflated`` long, compressed chunk by chunk."""
+    compressor = COMPRESSORS[kind]()
+    head = b"\x80\x04\x8e" + struct.pack("<Q", inflated)  # BINBYTES8
+    parts = [compressor.compress(head)]
+    chunk = bytes(1 << 20)
+    for _ in range(inflated >> 20):
+        parts.append(compressor.compress(chunk))
+    parts.append(compressor.compress(b"."))
+    parts.append(compressor.flush())
+    return b"".join(parts)
+
+
+def test_the_documented_cap_is_what_the_module_uses():
+    assert joblib_pickle.MAX_INFLATED_BYTES == 2 << 30
+    assert f"{joblib_pickle.MAX_INFLATED_BYTES >> 30} GiB" in joblib_pickle.__doc__
+
+
+@pytest.mark.parametrize("kind", list(COMPRESSORS))
+def test_decompression_bombs_stop_at_the_cap(tmp_path, capsys, monkeypatch, kind):
+    monkeypatch.setattr(joblib_pickle, "MAX_INFLATED_BYTES", 4 << 20, raising=False)
+    path = tmp_path / "omomo" / "train_diffusion_manip_seq_joints24.p"
+    path.parent.mkdir()
+    path.write_bytes(_bomb(kind, 16 << 20))
+    assert path.stat().st_size < 1 << 20
+    for load in (joblib_pickle.load, release_files.load_pickle):
+        with pytest.raises(UserError, match="inflates to more than 4 MiB") as err:
+            load(path)
+        assert str(err.value).startswith(f"{path}: ") and "\n" not in str(err.value)
+    code, err = _cli(capsys, ["render", "--dataset", "omomo", "--root", path.parent, "--out", tmp_path / "out"])
+    _assert_cli_refused(code, err, path, tmp_path / "evil.pth")
+    path.write_bytes(_bomb(kind, 3 << 20))
+    assert len(joblib_pickle.load(path)) == 3 << 20  # below the cap: read whole
+
+
+# ---------------------------------------------------------------------------------------------
+# Legitimate files keep loading: real joblib dumps, compressed and not, and plain pickles.
+
+CONTENT = {"seq": {"trans": np.arange(30, dtype=np.float32).reshape(10, 3), "rot": np.eye(3)[None].repeat(4, 0),
+                   "big": np.arange(6, dtype=">i4"), "fortran": np.asfortranarray(np.arange(12.0).reshape(3, 4)),
+                   "names": np.array(["a", "bc"], dtype=object), "unicode": np.array(["x", "yz"]),
+                   "flag": np.bool_(True), "scale": np.float64(1.5), "n": 3, "pair": (1.0, 2j), "tags": {"a", "b"}}}
+
+
+def _same(loaded, want) -> None:
+    if isinstance(want, dict):
+        assert set(loaded) == set(want)
+        for key in want:
+            _same(loaded[key], want[key])
+    elif isinstance(want, np.ndarray):
+        assert isinstance(loaded, np.ndarray) and loaded.shape == want.shape and loaded.dtype.kind == want.dtype.kind
+        assert loaded.tolist() == want.tolist()
+    else:
+        assert loaded == want and type(loaded) is type(want)
+
+
+@pytest.mark.parametrize("compress", [0, 3, ("zlib", 3), ("gzip", 3), ("bz2", 3), ("xz", 3), ("lzma", 3), ("lz4", 3)])
+def test_real_joblib_dumps_load(tmp_path, compress):
+    joblib = pytest.importorskip("joblib")
+    if compress == ("lz4", 3):
+        pytest.importorskip("lz4")
+    path = tmp_path / "seq.pkl"
+    joblib.dump(CONTENT, path, compress=compress)
+    _same(joblib_pickle.load(path), CONTENT)
+    _same(release_files.load_pickle(path), CONTENT)
+
+
+def test_lz4_without_the_module_is_one_line(tmp_path):
+    path = tmp_path / "seq.p"
+    path.write_bytes(b"\x04\x22\x4d\x18" + b"\0" * 16)
+    try:
+        import lz4  # noqa: F401
+    except ImportError:
+        with pytest.raises(UserError, match="lz4"):
+            joblib_pickle.load(path)
+    else:
+        with pytest.raises(UserError, match="cannot decompress"):
+            joblib_pickle.load(path)
+
+
+@pytest.mark.parametrize("protocol", [0, 2, 4, 5])
+def test_plain_and_handwritten_joblib_pickles_load(tmp_path, protocol):
+    plain_content = {k: v for k, v in CONTENT["seq"].items()}
+    (tmp_path / "plain.pkl").write_bytes(pickle.dumps(plain_content, protocol=protocol))
+    _same(release_files.load_pickle(tmp_path / "plain.pkl"), plain_content)
+    _same(unpickle.load_pickle(tmp_path / "plain.pkl"), plain_content)
+    numeric = {k: v for k, v in plain_content.items() if not (isinstance(v, np.ndarray) and v.dtype.hasobject)}
+    path = dump_joblib({"seq": numeric}, tmp_path / "ours.p", protocol=max(protocol, 2))
+    _same(joblib_pickle.load(path), {"seq": numeric})
