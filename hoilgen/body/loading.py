@@ -136,6 +136,7 @@ def read_npz(path: Path, keys: tuple[str, ...]) -> dict[str, Any]:
             for key in keys:
                 if key not in npz.files:
                     continue
+                _check_claim(npz.zip, key, path)
                 try:
                     out[key] = npz[key]
                 except ValueError as exc:
@@ -149,16 +150,28 @@ def read_npz(path: Path, keys: tuple[str, ...]) -> dict[str, Any]:
     return out
 
 
+def _npy_header(member: Any) -> tuple[tuple[int, ...], bool, np.dtype]:
+    version = np.lib.format.read_magic(member)
+    if version not in ((1, 0), (2, 0)):
+        raise ValueError(f".npy format {version} is not supported")
+    read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    return read(member)
+
+
+def _check_claim(archive: zipfile.ZipFile, key: str, path: Path) -> None:
+    """Refuse a member whose header claims more bytes than the member holds, before numpy allocates them."""
+    info = archive.getinfo(f"{key}.npy")
+    with archive.open(info) as member:
+        shape, _, dtype = _npy_header(member)
+        claimed, held = int(np.prod(shape, dtype=object)) * dtype.itemsize, info.file_size - member.tell()
+    if not dtype.hasobject and claimed > held:
+        raise UserError(f"{path}: not a readable .npz file ({key}'s header claims {claimed} bytes, the member holds {held})")
+
+
 def _read_object_array(path: Path, key: str) -> np.ndarray:
     """An object array member of an .npz, its pickled payload through the restricted unpickler."""
     with zipfile.ZipFile(path) as archive, archive.open(f"{key}.npy") as member:
-        version = np.lib.format.read_magic(member)
-        if version == (1, 0):
-            np.lib.format.read_array_header_1_0(member)
-        elif version == (2, 0):
-            np.lib.format.read_array_header_2_0(member)
-        else:
-            raise UserError(f"{path}: {key} uses .npy format {version}, which holds no readable object array")
+        _npy_header(member)
         value = restricted_load(member, f"{path} ({key})")
     if not isinstance(value, np.ndarray):
         raise UserError(f"{path}: {key} is not an array")
@@ -232,9 +245,13 @@ def _split_expression(shapedirs: np.ndarray, family: str) -> tuple[np.ndarray, n
 
 
 def _parents(row: np.ndarray, path: Path) -> np.ndarray:
-    """Row 0 of the kintree table as parents; the root's entry (-1 or a huge uint32) becomes -1."""
+    """Row 0 of the kintree table as parents, whatever its integer dtype; the root's entry
+    (-1, or the unsigned maximum 4294967295 that SMPL files store) becomes -1."""
     n = row.size
-    parents = np.where((row < 0) | (row >= n), -1, row).astype(np.int64)
+    values = row.astype(np.int64)  # uint64's maximum wraps to -1, uint32's stays 4294967295
+    if not np.issubdtype(row.dtype, np.integer) and not np.array_equal(values, row):
+        raise UserError(f"{path}: kintree_table must hold integer joint indices")
+    parents = np.where((values < 0) | (values >= n), -1, values)
     if np.count_nonzero(parents < 0) != 1 or parents[0] != -1:
         raise UserError(f"{path}: kintree_table must have exactly one root, joint 0")
     try:
@@ -250,7 +267,7 @@ class _Getter:
     def __init__(self, raw: dict[str, Any], path: Path) -> None:
         self.raw, self.path = raw, path
 
-    def _array(self, key: str, required: bool) -> np.ndarray | None:
+    def _array(self, key: str, required: bool, shape: tuple[int | None, ...]) -> np.ndarray | None:
         if key not in self.raw:
             if required:
                 raise UserError(f"{self.path}: not a body-model file (no {key!r} entry)")
@@ -258,7 +275,8 @@ class _Getter:
         value = self.raw[key]
         if isinstance(value, np.ndarray) and value.dtype.hasobject and value.shape == ():
             value = value.item()
-        if hasattr(value, "toarray") and hasattr(value, "nnz"):  # scipy sparse
+        if hasattr(value, "toarray") and hasattr(value, "nnz"):  # scipy sparse: shape checked before densifying
+            self._check_shape(key, value, shape[:2])
             value = value.toarray()
         if not isinstance(value, np.ndarray) or not (
             np.issubdtype(value.dtype, np.number) or np.issubdtype(value.dtype, np.bool_)
@@ -272,7 +290,7 @@ class _Getter:
             raise UserError(f"{self.path}: {key} has shape {value.shape}, expected {want}")
 
     def numbers(self, key: str, shape: tuple[int | None, ...], required: bool = True) -> np.ndarray | None:
-        value = self._array(key, required)
+        value = self._array(key, required, shape)
         if value is not None:
             self._check_shape(key, value, shape)
         return value
@@ -281,7 +299,7 @@ class _Getter:
         self, key: str, shape: tuple[int | None, ...], required: bool = True, allow_2d: bool = False
     ) -> np.ndarray | None:
         """A float64 array of ``shape`` (None = any size); ``allow_2d`` adds a missing last axis."""
-        value = self._array(key, required)
+        value = self._array(key, required, shape)
         if value is None:
             return None
         if allow_2d and value.ndim == len(shape) - 1:

@@ -51,7 +51,7 @@ _GLOBALS: dict[tuple[str, str], str] = {
     **{(m, "_reconstruct"): "reconstruct" for m in _MULTIARRAY},
     **{(m, "scalar"): "scalar" for m in _MULTIARRAY},
     **{(m, "_frombuffer"): "frombuffer" for m in ("numpy.core.numeric", "numpy._core.numeric")},
-    **{(b, name): name for b in _BUILTINS for name in ("set", "frozenset", "complex", "slice", "object")},
+    **{(b, name): name for b in _BUILTINS for name in ("set", "frozenset", "complex", "slice", "bytes", "bytearray", "object")},
     ("collections", "OrderedDict"): "OrderedDict",
     ("copyreg", "_reconstructor"): "reconstructor",
     ("copy_reg", "_reconstructor"): "reconstructor",
@@ -391,6 +391,17 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
             raise self.corrupt("a slice is not built from integers")
         return slice(*bounds)
 
+    def _r_bytes(self, *args: Any) -> bytes:
+        """``bytes()``: how protocol-2 pickles write an empty bytes object."""
+        if args:
+            raise self.corrupt("bytes are built with arguments")
+        return b""
+
+    def _r_bytearray(self, data: Any = b"") -> bytearray:
+        if not isinstance(data, bytes):
+            raise self.corrupt("a bytearray is not built from bytes")
+        return bytearray(data)
+
     def _r_ordered_dict(self, *args: Any) -> OrderedDict:
         if args:
             raise self.corrupt("an OrderedDict is built with arguments")
@@ -411,6 +422,7 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
     _REDUCERS = {
         "reconstruct": _r_reconstruct, "dtype": _r_dtype, "scalar": _r_scalar, "frombuffer": _r_frombuffer,
         "set": _r_set, "frozenset": _r_frozenset, "complex": _r_complex, "slice": _r_slice,
+        "bytes": _r_bytes, "bytearray": _r_bytearray,
         "OrderedDict": _r_ordered_dict, "encode": _r_encode, "reconstructor": _r_reconstructor,
     }
 
