@@ -135,7 +135,8 @@ class _Unpickler(DataUnpickler):
         return _native(array.copy())
 
 
-def _size_text(n: int) -> str:
+def size_text(n: int) -> str:
+    """``n`` bytes as people write caps: "2 GiB", "4 MiB", else a byte count."""
     for unit, shift in (("GiB", 30), ("MiB", 20), ("KiB", 10)):
         if n >= 1 << shift and n % (1 << shift) == 0:
             return f"{n >> shift} {unit}"
@@ -186,7 +187,7 @@ def _inflate(handle: BinaryIO, kind: str, path: Path) -> io.BytesIO:
             out.write(inflater.decompress(data, limit + 1 - out.tell()))
             if out.tell() > limit:
                 raise UserError(
-                    f"{path}: refusing to load this {WHAT}: it inflates to more than {_size_text(limit)} "
+                    f"{path}: refusing to load this {WHAT}: it inflates to more than {size_text(limit)} "
                     "(the cap on decompressed joblib files)"
                 )
     except (OSError, EOFError, ValueError, RuntimeError, zlib.error, lzma.LZMAError) as exc:

@@ -103,19 +103,30 @@ def open_npy(path: Path) -> np.ndarray:
 
 
 def load_npz(path: Path, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
-    """Arrays of an ``.npz`` (all, or ``keys``), object arrays through the restricted unpickler."""
+    """Arrays of an ``.npz`` (all, or ``keys``), object arrays through the strict unpickler; a
+    compressed member claiming to inflate past ``joblib_pickle.MAX_INFLATED_BYTES`` is refused."""
     require_file(path, "npz file")
     try:
         archive = zipfile.ZipFile(path)
     except (OSError, zipfile.BadZipFile) as exc:
         raise UserError(f"cannot read {path}: not an npz archive ({exc})") from None
+    limit = joblib_pickle.MAX_INFLATED_BYTES
     with archive:
         names = {n[:-4]: n for n in archive.namelist() if n.endswith(".npy")}
         wanted = names if keys is None else {k: names[k] for k in keys if k in names}
         out = {}
         for key, member in wanted.items():
-            with archive.open(member) as f:
-                out[key] = npy_from_stream(f, f"{path}:{key}", archive.getinfo(member).file_size)
+            info = archive.getinfo(member)
+            if info.compress_type != zipfile.ZIP_STORED and info.file_size > limit:
+                raise UserError(
+                    f"{path}: refusing to load this dataset file: {key} inflates to more than "
+                    f"{joblib_pickle.size_text(limit)} (the cap on decompressed data)"
+                )
+            try:
+                with archive.open(info) as f:
+                    out[key] = npy_from_stream(f, f"{path}:{key}", info.file_size)
+            except (OSError, zipfile.BadZipFile) as exc:
+                raise UserError(f"cannot read array {path}:{key}: {exc}") from None
         return out
 
 

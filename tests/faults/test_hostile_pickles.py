@@ -19,11 +19,16 @@ import gzip
 import lzma
 import pickle
 import struct
+import zipfile
 import zlib
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from hoilgen.body import unpickle
 from hoilgen.cli import main
@@ -124,54 +129,83 @@ def wrapper_state(spec: str, shape: tuple[int, ...], dtype_state=F8_STATE) -> di
 
 
 # ---------------------------------------------------------------------------------------------
-# The corpus: name -> (bytes given the canary path, where it applies, what the error says)
+# The corpus: name -> where it applies, what the error must name, the payload given the canary path.
 
 BOTH, JOBLIB, BODY = ("dataset", "body"), ("dataset",), ("body",)
+MEMMAP, NDARRAY, DTYPE = glob("numpy", "memmap"), glob("numpy", "ndarray"), glob("numpy", "dtype")
+RECONSTRUCT, SCALAR = glob(MULTIARRAY, "_reconstruct"), glob(MULTIARRAY, "scalar")
+FROMBUFFER, SLICE = glob("numpy.core.numeric", "_frombuffer"), glob("builtins", "slice")
+HUGE = 2 ** 40
 
 
-def _attacks() -> dict:
-    def setitems_on_memmap(c):
-        items = plain([ord(ch) for ch in "owned"])
-        return in_dict(call(glob("numpy", "memmap"), memmap_args(c)) + b"(" + call(glob("builtins", "slice"), num(0), num(5), b"N") + items + b"u")
+@dataclass(frozen=True)
+class Attack:
+    where: tuple[str, ...]
+    fragment: str  # what the one-line error must name
+    payload: Callable[[str], bytes]  # opcodes pushing the hostile value, given the canary path
 
-    return {
-        "memmap w+ then SETITEMS": (setitems_on_memmap, BOTH, "numpy.memmap"),
-        "memmap through NEWOBJ": (lambda c: in_dict(glob("numpy", "memmap") + tup(memmap_args(c)) + b"\x81"), BOTH, "numpy.memmap"),
-        "memmap through NEWOBJ_EX": (lambda c: in_dict(glob("numpy", "memmap") + b")" + plain({"filename": c, "mode": "w+", "shape": (5,)}) + b"\x92"), BOTH, "numpy.memmap"),
-        "memmap through INST": (lambda c: in_dict(b"(" + memmap_args(c) + b"inumpy\nmemmap\n"), BOTH, "numpy.memmap"),
-        "memmap through OBJ": (lambda c: in_dict(b"(" + glob("numpy", "memmap") + memmap_args(c) + b"o"), BOTH, "numpy.memmap"),
-        "memmap through STACK_GLOBAL": (lambda c: in_dict(text("numpy") + text("memmap") + b"\x93" + tup(memmap_args(c)) + b"R"), BOTH, "numpy.memmap"),
-        "_reconstruct of a memmap": (lambda c: in_dict(call(glob(MULTIARRAY, "_reconstruct"), glob("numpy", "memmap"), plain((0,)), raw(b"b"))), BOTH, "numpy.memmap"),
-        "os.system": (lambda c: in_dict(call(glob("os", "system"), text(f"touch {c}"))), BOTH, "os.system"),
-        "posix.system": (lambda c: in_dict(call(glob("posix", "system"), text(f"touch {c}"))), BOTH, "posix.system"),
-        "builtins.open": (lambda c: in_dict(call(glob("builtins", "open"), text(c), text("w"))), BOTH, "builtins.open"),
-        "builtins.getattr": (lambda c: in_dict(call(glob("builtins", "getattr"), glob("numpy", "ndarray"), text("tofile"))), BOTH, "builtins.getattr"),
-        "operator.attrgetter": (lambda c: in_dict(call(glob("operator", "attrgetter"), text("tofile"))), BOTH, "operator.attrgetter"),
-        "functools.partial": (lambda c: in_dict(call(glob("functools", "partial"), glob("numpy", "ndarray"))), BOTH, "functools.partial"),
-        "numpy.load of a nested pickle": (lambda c: in_dict(call(glob("numpy", "load"), text(c + ".npy"), b"N", b"\x88")), BOTH, "numpy.load"),
-        "numpy.frombuffer": (lambda c: in_dict(call(glob("numpy", "frombuffer"), raw(b"\0" * 8), text("f8"), num(2 ** 40))), BOTH, "numpy.frombuffer"),
-        "copyreg._reconstructor on ndarray": (lambda c: in_dict(call(glob("copyreg", "_reconstructor"), glob("numpy", "ndarray"), glob("builtins", "object"), b"N")), BOTH, "copyreg._reconstructor"),
-        "_codecs.encode with rot13": (lambda c: in_dict(call(glob("_codecs", "encode"), text("abc"), text("rot13"))), BOTH, "_codecs.encode"),
-        "SETITEMS on a reconstructed array": (lambda c: in_dict(array("f8", (2,), b"\0" * 16) + b"(" + num(0) + num(7) + b"u"), BOTH, "SETITEMS"),
-        "SETITEM on a dtype": (lambda c: in_dict(dtype("f8") + num(0) + num(7) + b"s"), BOTH, "SETITEM"),
-        "APPENDS on a dtype": (lambda c: in_dict(dtype("f8") + b"(" + num(1) + b"e"), BOTH, "APPENDS"),
-        "BUILD on an array twice": (lambda c: in_dict(array("f8", (1,), b"\0" * 8) + tup(num(1), plain((1,)), dtype("f8"), b"\x89", raw(b"A" * 8)) + b"b"), BOTH, "BUILD"),
-        "BUILD on a bare class": (lambda c: in_dict(glob("numpy", "ndarray") + plain((None, {"tofile": 1})) + b"b"), BOTH, "BUILD"),
-        "BUILD on the chumpy class": (lambda c: in_dict(glob("chumpy.ch", "Ch") + plain((None, {"x": 1})) + b"b"), BODY, "BUILD"),
-        "BUILD on the joblib wrapper class": (lambda c: in_dict(glob("joblib.numpy_pickle", "NumpyArrayWrapper") + plain((None, {"order": "F"})) + b"b"), JOBLIB, "BUILD"),
-        "dtype state claiming objects": (lambda c: in_dict(array("f8", (1,), b"A" * 8, OBJECT_STATE)), BOTH, "dtype"),
-        "dtype state with fields": (lambda c: in_dict(dtype("V16", (3, "|", None, ("a", "b"), {"a": (1, 0), "b": (2, 0)}, 16, 1, 0))), BOTH, "dtype"),
-        "object array holding a callable": (lambda c: in_dict(object_array((1,), glob("numpy", "dtype"))), BOTH, "numpy.dtype"),
-        "object scalar returning a callable": (lambda c: in_dict(call(glob(MULTIARRAY, "scalar"), dtype("O8", OBJECT_STATE), glob(MULTIARRAY, "_reconstruct"))), BOTH, "scalar"),
-        "object array claiming 2**40 items": (lambda c: in_dict(object_array((2 ** 40,), b"")), BOTH, "claims"),
-        "_frombuffer claiming 2**40 items": (lambda c: in_dict(call(glob("numpy.core.numeric", "_frombuffer"), raw(b"\0" * 8), dtype("f8"), plain((2 ** 40,)), text("C"))), BOTH, "claims"),
-        "array state claiming 2**40 items": (lambda c: in_dict(array("f8", (2 ** 40,), b"\0" * 8)), BOTH, "claims"),
-        "extension code": (lambda c: in_dict(b"\x82\x01"), BOTH, "extension"),
-        "persistent id": (lambda c: in_dict(text("x") + b"Q"), BOTH, "persistent"),
-        "nested joblib pickle running code": (lambda c: in_dict(wrapper(wrapper_state("O8", (1,), OBJECT_STATE), pickle.dumps(_Shell(c), protocol=2))), JOBLIB, "posix.system"),
-        "joblib header claiming 2**40 items": (lambda c: in_dict(wrapper(wrapper_state("f8", (2 ** 40,)), b"\0" * 64)), JOBLIB, "claims"),
-        "joblib wrapper in a body file": (lambda c: in_dict(wrapper(wrapper_state("f8", (1,)), b"\0" * 8)), BODY, "joblib.numpy_pickle"),
-    }
+    def pickle(self, canary: str) -> bytes:
+        return in_dict(self.payload(canary))
+
+
+def _write_through_memmap(c: str) -> bytes:
+    data = plain(list(b"owned"))
+    return call(MEMMAP, memmap_args(c)) + b"(" + call(SLICE, num(0), num(5), b"N") + data + b"u"
+
+
+ATTACKS = {
+    "memmap w+ then SETITEMS": Attack(BOTH, "numpy.memmap", _write_through_memmap),
+    "memmap through NEWOBJ": Attack(BOTH, "numpy.memmap", lambda c: MEMMAP + tup(memmap_args(c)) + b"\x81"),
+    "memmap through NEWOBJ_EX": Attack(
+        BOTH, "numpy.memmap", lambda c: MEMMAP + b")" + plain({"filename": c, "mode": "w+", "shape": (5,)}) + b"\x92"),
+    "memmap through INST": Attack(BOTH, "numpy.memmap", lambda c: b"(" + memmap_args(c) + b"inumpy\nmemmap\n"),
+    "memmap through OBJ": Attack(BOTH, "numpy.memmap", lambda c: b"(" + MEMMAP + memmap_args(c) + b"o"),
+    "memmap through STACK_GLOBAL": Attack(
+        BOTH, "numpy.memmap", lambda c: text("numpy") + text("memmap") + b"\x93" + tup(memmap_args(c)) + b"R"),
+    "_reconstruct of a memmap": Attack(BOTH, "numpy.memmap", lambda c: call(RECONSTRUCT, MEMMAP, plain((0,)), raw(b"b"))),
+    "os.system": Attack(BOTH, "os.system", lambda c: call(glob("os", "system"), text(f"touch {c}"))),
+    "posix.system": Attack(BOTH, "posix.system", lambda c: call(glob("posix", "system"), text(f"touch {c}"))),
+    "builtins.open": Attack(BOTH, "builtins.open", lambda c: call(glob("builtins", "open"), text(c), text("w"))),
+    "builtins.getattr": Attack(BOTH, "builtins.getattr", lambda c: call(glob("builtins", "getattr"), NDARRAY, text("tofile"))),
+    "operator.attrgetter": Attack(BOTH, "operator.attrgetter", lambda c: call(glob("operator", "attrgetter"), text("tofile"))),
+    "functools.partial": Attack(BOTH, "functools.partial", lambda c: call(glob("functools", "partial"), NDARRAY)),
+    "numpy.load of a nested pickle": Attack(
+        BOTH, "numpy.load", lambda c: call(glob("numpy", "load"), text(c + ".npy"), b"N", b"\x88")),
+    "numpy.frombuffer": Attack(
+        BOTH, "numpy.frombuffer", lambda c: call(glob("numpy", "frombuffer"), raw(bytes(8)), text("f8"), num(HUGE))),
+    "copyreg._reconstructor on ndarray": Attack(
+        BOTH, "copyreg._reconstructor",
+        lambda c: call(glob("copyreg", "_reconstructor"), NDARRAY, glob("builtins", "object"), b"N")),
+    "_codecs.encode with rot13": Attack(BOTH, "_codecs.encode", lambda c: call(glob("_codecs", "encode"), text("a"), text("rot13"))),
+    "SETITEMS on a reconstructed array": Attack(
+        BOTH, "SETITEMS", lambda c: array("f8", (2,), bytes(16)) + b"(" + num(0) + num(7) + b"u"),
+    "SETITEM on a dtype": Attack(BOTH, "SETITEM", lambda c: dtype("f8") + num(0) + num(7) + b"s"),
+    "APPENDS on a dtype": Attack(BOTH, "APPENDS", lambda c: dtype("f8") + b"(" + num(1) + b"e"),
+    "BUILD on an array twice": Attack(
+        BOTH, "BUILD",
+        lambda c: array("f8", (1,), bytes(8)) + tup(num(1), plain((1,)), dtype("f8"), b"\x89", raw(b"A" * 8)) + b"b"),
+    "BUILD on a bare class": Attack(BOTH, "BUILD", lambda c: NDARRAY + plain((None, {"tofile": 1})) + b"b"),
+    "BUILD on the chumpy class": Attack(BODY, "BUILD", lambda c: glob("chumpy.ch", "Ch") + plain((None, {"x": 1})) + b"b"),
+    "BUILD on the joblib wrapper class": Attack(
+        JOBLIB, "BUILD", lambda c: glob("joblib.numpy_pickle", "NumpyArrayWrapper") + plain((None, {"order": "F"})) + b"b"),
+    "dtype state claiming objects": Attack(BOTH, "dtype", lambda c: array("f8", (1,), b"A" * 8, OBJECT_STATE)),
+    "dtype state with fields": Attack(
+        BOTH, "dtype", lambda c: dtype("V16", (3, "|", None, ("a", "b"), {"a": (1, 0), "b": (2, 0)}, 16, 1, 0))),
+    "object array holding a callable": Attack(BOTH, "numpy.dtype", lambda c: object_array((1,), DTYPE)),
+    "object scalar returning a callable": Attack(BOTH, "scalar", lambda c: call(SCALAR, dtype("O8", OBJECT_STATE), RECONSTRUCT)),
+    "object array claiming 2**40 items": Attack(BOTH, "claims", lambda c: object_array((HUGE,), b"")),
+    "_frombuffer claiming 2**40 items": Attack(
+        BOTH, "claims", lambda c: call(FROMBUFFER, raw(bytes(8)), dtype("f8"), plain((HUGE,)), text("C"))),
+    "array state claiming 2**40 items": Attack(BOTH, "claims", lambda c: array("f8", (HUGE,), bytes(8))),
+    "extension code": Attack(BOTH, "extension", lambda c: b"\x82\x01"),
+    "persistent id": Attack(BOTH, "persistent", lambda c: text("x") + b"Q"),
+    "nested joblib pickle running code": Attack(
+        JOBLIB, "posix.system",
+        lambda c: wrapper(wrapper_state("O8", (1,), OBJECT_STATE), pickle.dumps(_Shell(c), protocol=2))),
+    "joblib header claiming 2**40 items": Attack(JOBLIB, "claims", lambda c: wrapper(wrapper_state("f8", (HUGE,)), bytes(64))),
+    "joblib wrapper in a body file": Attack(
+        BODY, "joblib.numpy_pickle", lambda c: wrapper(wrapper_state("f8", (1,)), bytes(8))),
+}
 
 
 class _Shell:
@@ -186,9 +220,8 @@ class _Shell:
         return (os.system, (f"touch {self.path}",))
 
 
-ATTACKS = _attacks()
-DATASET_CASES = [name for name, (_, where, _) in ATTACKS.items() if "dataset" in where]
-BODY_CASES = [name for name, (_, where, _) in ATTACKS.items() if "body" in where]
+DATASET_CASES = [name for name, attack in ATTACKS.items() if "dataset" in attack.where]
+BODY_CASES = [name for name, attack in ATTACKS.items() if "body" in attack.where]
 
 
 def _classes_state() -> dict:
@@ -215,22 +248,22 @@ def _assert_refused(load, path: Path, canary: Path, fragment: str, what: str) ->
 
 @pytest.mark.parametrize("name", DATASET_CASES)
 def test_dataset_files_refuse_the_attack(tmp_path, name):
-    build, _, fragment = ATTACKS[name]
+    attack = ATTACKS[name]
     canary = tmp_path / "evil.pth"
-    data = build(str(canary))
+    data = attack.pickle(str(canary))
     for suffix, load in ((".p", joblib_pickle.load), (".pkl", release_files.load_pickle)):
         path = tmp_path / f"hostile{suffix}"
         path.write_bytes(data)
-        _assert_refused(load, path, canary, fragment, "dataset file")
+        _assert_refused(load, path, canary, attack.fragment, "dataset file")
 
 
 @pytest.mark.parametrize("name", BODY_CASES)
 def test_body_model_files_refuse_the_attack(tmp_path, name):
-    build, _, fragment = ATTACKS[name]
+    attack = ATTACKS[name]
     canary = tmp_path / "evil.pth"
     path = tmp_path / "SMPL_NEUTRAL.pkl"
-    path.write_bytes(build(str(canary)))
-    _assert_refused(unpickle.load_pickle, path, canary, fragment, "body-model file")
+    path.write_bytes(attack.pickle(str(canary)))
+    _assert_refused(unpickle.load_pickle, path, canary, attack.fragment, "body-model file")
 
 
 def _cli(capsys, argv) -> tuple[int, str]:
@@ -249,7 +282,7 @@ def test_render_of_a_hostile_omomo_release_exits_2(tmp_path, capsys, name):
     canary = tmp_path / "evil.pth"
     path = tmp_path / "omomo" / "data" / "train_diffusion_manip_seq_joints24.p"
     path.parent.mkdir(parents=True)
-    path.write_bytes(ATTACKS[name][0](str(canary)))
+    path.write_bytes(ATTACKS[name].pickle(str(canary)))
     out = tmp_path / "out"
     code, err = _cli(capsys, ["render", "--dataset", "omomo", "--root", tmp_path / "omomo", "--frames", "2", "--out", out])
     _assert_cli_refused(code, err, path, canary)
@@ -260,7 +293,7 @@ def test_render_of_a_hostile_omomo_release_exits_2(tmp_path, capsys, name):
 def test_body_info_of_a_hostile_model_exits_2(tmp_path, capsys, name):
     canary = tmp_path / "evil.pth"
     path = tmp_path / "SMPL_NEUTRAL.pkl"
-    path.write_bytes(ATTACKS[name][0](str(canary)))
+    path.write_bytes(ATTACKS[name].pickle(str(canary)))
     _assert_cli_refused(*_cli(capsys, ["body", "info", "--model", path]), path, canary)
 
 
@@ -317,14 +350,18 @@ def test_decompression_bombs_stop_at_the_cap(tmp_path, capsys, monkeypatch, kind
 CONTENT = {"seq": {"trans": np.arange(30, dtype=np.float32).reshape(10, 3), "rot": np.eye(3)[None].repeat(4, 0),
                    "big": np.arange(6, dtype=">i4"), "fortran": np.asfortranarray(np.arange(12.0).reshape(3, 4)),
                    "names": np.array(["a", "bc"], dtype=object), "unicode": np.array(["x", "yz"]),
-                   "flag": np.bool_(True), "scale": np.float64(1.5), "n": 3, "pair": (1.0, 2j), "tags": {"a", "b"}}}
+                   "flag": np.bool_(True), "scale": np.float64(1.5), "n": 3, "pair": (1.0, 2j), "tags": {"a", "b"},
+                   "empty": np.zeros((0, 3)), "blob": b"", "buffer": bytearray(b"ab"), "dtype": np.dtype(">f4"),
+                   "ordered": OrderedDict(b=1, a=2), "regressor": sp.csc_matrix(np.eye(3)[:2])}}
 
 
 def _same(loaded, want) -> None:
     if isinstance(want, dict):
-        assert set(loaded) == set(want)
+        assert type(loaded) is type(want) and list(loaded) == list(want)
         for key in want:
             _same(loaded[key], want[key])
+    elif sp.issparse(want):
+        assert sp.issparse(loaded) and loaded.format == want.format and (loaded != want).nnz == 0
     elif isinstance(want, np.ndarray):
         assert isinstance(loaded, np.ndarray) and loaded.shape == want.shape and loaded.dtype.kind == want.dtype.kind
         assert loaded.tolist() == want.tolist()
@@ -365,3 +402,56 @@ def test_plain_and_handwritten_joblib_pickles_load(tmp_path, protocol):
     numeric = {k: v for k, v in plain_content.items() if not (isinstance(v, np.ndarray) and v.dtype.hasobject)}
     path = dump_joblib({"seq": numeric}, tmp_path / "ours.p", protocol=max(protocol, 2))
     _same(joblib_pickle.load(path), {"seq": numeric})
+
+
+def test_a_dumped_memmap_loads_as_a_plain_array_and_touches_nothing(tmp_path):
+    joblib = pytest.importorskip("joblib")
+    mapped = np.memmap(tmp_path / "source.dat", dtype=np.float32, mode="w+", shape=(4,))
+    mapped[:] = [1, 2, 3, 4]
+    joblib.dump({"m": mapped}, tmp_path / "m.pkl")
+    del mapped
+    (tmp_path / "source.dat").unlink()
+    before = _files(tmp_path)
+    loaded = release_files.load_pickle(tmp_path / "m.pkl")["m"]
+    assert type(loaded) is np.ndarray and loaded.tolist() == [1, 2, 3, 4] and _files(tmp_path) == before
+
+
+# ---------------------------------------------------------------------------------------------
+# Array files of a release: headers claiming more than the file holds, compressed members past the cap.
+
+
+def _npy(shape: tuple[int, ...], data: bytes, descr: str = "<f8") -> bytes:
+    header = repr({"descr": descr, "fortran_order": False, "shape": shape}).encode()
+    header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header + data
+
+
+def test_npy_and_npz_headers_claiming_more_than_they_hold_are_refused(tmp_path):
+    (tmp_path / "x.npy").write_bytes(_npy((HUGE,), bytes(64)))
+    with pytest.raises(UserError, match="header claims 8796093022208 bytes of data where 64 remain"):
+        release_files.load_npy(tmp_path / "x.npy")
+    for compression in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+        with zipfile.ZipFile(tmp_path / "x.npz", "w", compression) as archive:
+            archive.writestr("poses.npy", _npy((HUGE, 3), bytes(64)))
+        with pytest.raises(UserError, match="claims 26388279066624 bytes") as err:
+            release_files.load_npz(tmp_path / "x.npz")
+        assert str(tmp_path / "x.npz") in str(err.value) and "\n" not in str(err.value)
+
+
+def test_compressed_npz_members_past_the_cap_are_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(joblib_pickle, "MAX_INFLATED_BYTES", 1 << 20)
+    path = tmp_path / "smpl_fit_all.npz"
+    np.savez_compressed(path, poses=np.zeros((1 << 18) + 1), betas=np.ones(10))
+    assert release_files.load_npz(path, ["betas"])["betas"].tolist() == [1.0] * 10
+    with pytest.raises(UserError, match="refusing to load this dataset file: poses inflates to more than 1 MiB"):
+        release_files.load_npz(path)
+
+
+def test_npz_object_members_go_through_the_strict_unpickler(tmp_path):
+    canary = tmp_path / "evil.pth"
+    path = tmp_path / "info.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("meta.npy", _npy((), ATTACKS["memmap through NEWOBJ"].pickle(str(canary)), descr="|O"))
+    with pytest.raises(UserError, match="refusing to load this dataset file: .*numpy.memmap") as err:
+        release_files.load_npz(path)
+    assert str(err.value).startswith(f"{path}:meta: ") and not canary.exists()
