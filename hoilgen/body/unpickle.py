@@ -26,7 +26,6 @@ Every refusal or corrupt stream is one :class:`UserError` line naming the file a
 
 from __future__ import annotations
 
-import codecs
 import io
 import os
 import pickle
@@ -51,13 +50,15 @@ _GLOBALS: dict[tuple[str, str], str] = {
     **{(m, "_reconstruct"): "reconstruct" for m in _MULTIARRAY},
     **{(m, "scalar"): "scalar" for m in _MULTIARRAY},
     **{(m, "_frombuffer"): "frombuffer" for m in ("numpy.core.numeric", "numpy._core.numeric")},
-    **{(b, name): name for b in _BUILTINS for name in ("set", "frozenset", "complex", "slice", "bytes", "bytearray", "object")},
+    **{(b, name): name for b in _BUILTINS
+       for name in ("set", "frozenset", "complex", "slice", "bytes", "bytearray", "object")},
     ("collections", "OrderedDict"): "OrderedDict",
     ("copyreg", "_reconstructor"): "reconstructor",
     ("copy_reg", "_reconstructor"): "reconstructor",
     ("_codecs", "encode"): "encode",
 }
 _DTYPE_CODE = re.compile(r"[?biufcSUVO]\d*")
+_BYTE_ENCODINGS = ("latin1", "latin-1", "iso-8859-1", "iso8859-1", "utf-8", "utf8")
 _PLAIN_TYPES = (str, bytes, bytearray, int, float, complex, bool, type(None))
 
 
@@ -138,9 +139,6 @@ class _Stream:
             self._check(n)
         return self.file.read(n)
 
-    def readinto(self, buffer: Any) -> int:
-        return self.file.readinto(buffer)
-
     def readline(self) -> bytes:
         return self.file.readline()
 
@@ -184,7 +182,8 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         except UserError:
             raise
         except Exception as exc:  # anything a corrupt untrusted stream can raise while loading
-            raise self.corrupt("truncated or corrupt: " + " ".join(f"{type(exc).__name__}: {exc}".split())) from None
+            detail = " ".join(f"{type(exc).__name__}: {exc}".split())  # one line, whatever the exception says
+            raise self.corrupt(f"truncated or corrupt: {detail}") from None
 
     # -- globals and calls ----------------------------------------------------------------
 
@@ -196,7 +195,9 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         if role is None and (module == "scipy.sparse" or module.startswith("scipy.sparse.")):
             role = _SPARSE_STUBS.get(name.split("_")[0]) if name.endswith(("_matrix", "_array")) else None
         if role is None:
-            raise self.refuse(f"the pickle asks for {module}.{name}, which is not allowed: a {self.what} may only hold {ALLOWED_KINDS}")
+            raise self.refuse(
+                f"the pickle asks for {module}.{name}, which is not allowed: a {self.what} may only hold {ALLOWED_KINDS}"
+            )
         return _Global(module, name, role)
 
     def _load_reduce(self) -> None:
@@ -318,18 +319,26 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         return value.dtype
 
     def _checked_dtype(self, code: str, state: Any) -> np.dtype:
-        base = np.dtype(code)
-        if state is None:
-            return base
+        dtype = np.dtype(code)
+        if state is not None:
+            dtype = self._apply_dtype_state(dtype, state)
+        if dtype.itemsize == 0:
+            raise self.refuse(f"a {dtype} dtype has items of no size")
+        return dtype
+
+    def _apply_dtype_state(self, base: np.dtype, state: Any) -> np.dtype:
+        """``base`` with the byte order and size of its pickled state, which must describe a plain dtype."""
         if not (isinstance(state, tuple) and len(state) in (8, 9) and state[0] in (3, 4)):
             raise self.refuse(f"a {base} dtype has an unreadable pickled state")
         order, subarray, names, fields, elsize, _, flags = state[1:8]
-        if subarray is not None or names is not None or fields is not None or (len(state) == 9 and state[8] is not None):
+        metadata = state[8] if len(state) == 9 else None
+        if subarray is not None or names is not None or fields is not None or metadata is not None:
             raise self.refuse(f"a {base} dtype claims fields, sub-arrays or metadata; only plain dtypes are allowed")
         if order not in ("<", ">", "|", "=") or not isinstance(elsize, int) or not isinstance(flags, int):
             raise self.refuse(f"a {base} dtype has an unreadable pickled state")
         if bool(flags & 1) != base.hasobject:  # NPY_ITEM_REFCOUNT: "holds Python objects"
-            raise self.refuse(f"a {base} dtype's pickled state claims it {'does not hold' if base.hasobject else 'holds'} Python objects")
+            claim = "does not hold" if base.hasobject else "holds"
+            raise self.refuse(f"a {base} dtype's pickled state claims it {claim} Python objects")
         if base.kind in "SUV" and elsize > 0:
             base = np.dtype(f"{base.kind}{elsize // 4 if base.kind == 'U' else elsize}")
         return base.newbyteorder(order) if order in "<>" and base.byteorder != "|" else base
@@ -347,7 +356,8 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         count = int(np.prod(shape, dtype=object))
         if dtype.hasobject:
             if not isinstance(data, list) or len(data) != count:
-                raise self.corrupt(f"an object array claims {count} items but lists {len(data) if isinstance(data, list) else 'none'}")
+                listed = len(data) if isinstance(data, list) else "none"
+                raise self.corrupt(f"an object array claims {count} items but lists {listed}")
         else:
             data = data.encode("latin1") if isinstance(data, str) else data
             if not isinstance(data, (bytes, bytearray)) or len(data) != count * dtype.itemsize:
@@ -409,7 +419,7 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
 
     def _r_encode(self, text: Any, encoding: str = "utf-8") -> bytes:
         """``_codecs.encode`` as protocol-0..2 pickles use it for bytes: a str to its latin-1 bytes."""
-        if not isinstance(text, str) or not isinstance(encoding, str) or codecs.lookup(encoding).name not in ("latin-1", "iso8859-1", "utf-8"):
+        if not (isinstance(text, str) and isinstance(encoding, str) and encoding.lower() in _BYTE_ENCODINGS):
             raise self.refuse("it calls _codecs.encode on something other than a byte string")
         return text.encode(encoding)
 
@@ -421,9 +431,8 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
 
     _REDUCERS = {
         "reconstruct": _r_reconstruct, "dtype": _r_dtype, "scalar": _r_scalar, "frombuffer": _r_frombuffer,
-        "set": _r_set, "frozenset": _r_frozenset, "complex": _r_complex, "slice": _r_slice,
-        "bytes": _r_bytes, "bytearray": _r_bytearray,
-        "OrderedDict": _r_ordered_dict, "encode": _r_encode, "reconstructor": _r_reconstructor,
+        "set": _r_set, "frozenset": _r_frozenset, "complex": _r_complex, "slice": _r_slice, "bytes": _r_bytes,
+        "bytearray": _r_bytearray, "OrderedDict": _r_ordered_dict, "encode": _r_encode, "reconstructor": _r_reconstructor,
     }
 
     # -- after loading: stand-ins to real objects, nothing but data left ---------------------
@@ -450,8 +459,8 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
                 out[index] = self.materialise(value, done)
         elif kind is slice:
             out = slice(*(self.materialise(v, done) for v in (obj.start, obj.stop, obj.step)))
-        elif kind is np.ndarray or kind in _PLAIN_TYPES or (isinstance(obj, np.generic) and not isinstance(obj, np.object_)):
-            out = obj
+        elif kind is np.ndarray or kind in _PLAIN_TYPES or isinstance(obj, np.generic):
+            out = obj  # numpy scalars come only from _r_scalar, which refuses object dtypes
         else:
             out = self.materialise_other(obj)
         done[key] = out
