@@ -32,8 +32,10 @@ import pickle
 import re
 import struct
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import IO, Any
 
 import numpy as np
@@ -44,7 +46,7 @@ ALLOWED_KINDS = "numpy arrays, plain Python containers, scipy sparse matrices an
 
 _MULTIARRAY = ("numpy.core.multiarray", "numpy._core.multiarray")
 _BUILTINS = ("builtins", "__builtin__")
-_GLOBALS: dict[tuple[str, str], str] = {
+_GLOBALS: Mapping[tuple[str, str], str] = MappingProxyType({
     ("numpy", "ndarray"): "ndarray",
     ("numpy", "dtype"): "dtype",
     **{(m, "_reconstruct"): "reconstruct" for m in _MULTIARRAY},
@@ -56,7 +58,7 @@ _GLOBALS: dict[tuple[str, str], str] = {
     ("copyreg", "_reconstructor"): "reconstructor",
     ("copy_reg", "_reconstructor"): "reconstructor",
     ("_codecs", "encode"): "encode",
-}
+})
 _DTYPE_CODE = re.compile(r"[?biufcSUVO]\d*")
 _BYTE_ENCODINGS = ("latin1", "latin-1", "iso-8859-1", "iso8859-1", "utf-8", "utf8")
 _PLAIN_TYPES = (str, bytes, bytearray, int, float, complex, bool, type(None))
@@ -161,7 +163,7 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
     """
 
     dispatch = dict(pickle._Unpickler.dispatch)
-    extra_globals: dict[tuple[str, str], Any] = {}
+    extra_globals: Mapping[tuple[str, str], Any] = MappingProxyType({})
 
     def __init__(self, file: IO[bytes], source: str, what: str) -> None:
         self.stream = _Stream(file, self)

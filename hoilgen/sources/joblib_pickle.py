@@ -26,6 +26,7 @@ import os
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, BinaryIO
 
 import numpy as np
@@ -81,11 +82,11 @@ def _native(array: np.ndarray) -> np.ndarray:
 class _Unpickler(DataUnpickler):
     """The strict unpickler plus joblib's array wrapper (and ``numpy.memmap`` as its subclass)."""
 
-    extra_globals = {
+    extra_globals = MappingProxyType({
         ("joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayWrapper,
         ("sklearn.externals.joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayWrapper,
-        ("numpy", "memmap"): "memmap",
-    }
+        ("numpy", "memmap"): "memmap",  # only as a wrapper's subclass: read as a plain array
+    })
 
     def __init__(self, handle: BinaryIO, path: str, lazy: bool) -> None:
         super().__init__(handle, path, WHAT)

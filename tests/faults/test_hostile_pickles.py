@@ -166,6 +166,9 @@ ATTACKS = {
     "os.system": Attack(BOTH, "os.system", lambda c: call(glob("os", "system"), text(f"touch {c}"))),
     "posix.system": Attack(BOTH, "posix.system", lambda c: call(glob("posix", "system"), text(f"touch {c}"))),
     "builtins.open": Attack(BOTH, "builtins.open", lambda c: call(glob("builtins", "open"), text(c), text("w"))),
+    "builtins.eval": Attack(BOTH, "builtins.eval", lambda c: call(glob("builtins", "eval"), text(f"open({c!r}, 'w')"))),
+    "copyreg.__newobj__ of a memmap": Attack(
+        BOTH, "copyreg.__newobj__", lambda c: call(glob("copyreg", "__newobj__"), MEMMAP, memmap_args(c))),
     "builtins.getattr": Attack(BOTH, "builtins.getattr", lambda c: call(glob("builtins", "getattr"), NDARRAY, text("tofile"))),
     "operator.attrgetter": Attack(BOTH, "operator.attrgetter", lambda c: call(glob("operator", "attrgetter"), text("tofile"))),
     "functools.partial": Attack(BOTH, "functools.partial", lambda c: call(glob("functools", "partial"), NDARRAY)),
