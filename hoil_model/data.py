@@ -28,7 +28,7 @@ from hoilgen.errors import UserError
 from hoilgen.shards import Shard, open_shard
 
 FEATURES = ("coord", "intensity")
-_BLOCK_KEYS = ("xyz", "part", "contact", "keypoints", "keypoint_visible", "keypoint_contact", "object_present",
+_BLOCK_KEYS = ("xyz", "part", "contact", "ring", "keypoints", "keypoint_visible", "keypoint_contact", "object_present",
                "box", "sequence", "frame_index", "offsets")
 
 

@@ -1,8 +1,10 @@
-"""Shard format v1 (the contract between hoilgen and hoil_model): label conventions, writer, reader, checks.
+"""Shard format v2 (the contract between hoilgen and hoil_model): label conventions, writer, reader, checks.
 
 A shard is one Zarr v3 group directory holding a few hundred to a few thousand rendered frames, their
 points concatenated: frame ``i`` owns points ``offsets[i]:offsets[i+1]``. Point arrays are chunked by
-``chunk_points`` (about 65k) points, frame arrays by ``frame_chunk`` frames, all Blosc-Zstd compressed.
+``chunk_points`` (about 65k) points, frame arrays by ``frame_chunk`` frames, all Blosc-Zstd compressed,
+every chunk stored (zeros too) and ending in a crc32c checksum of its compressed bytes (zarr's ``crc32c``
+codec: plain zarr verifies it on every read). Version 1 (no checksums, chunks of zeros left out) is read too.
 Every array is described in the group's ``schema`` attribute (meaning, units, frame), so a user can open a
 shard with plain ``zarr`` and understand it from the attributes alone.
 
@@ -15,6 +17,7 @@ This module stays light (numpy and zarr only): ``hoil_model`` imports it.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import shutil
@@ -25,13 +28,17 @@ from typing import Any
 
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec, BloscShuffle
+from zarr.codecs import BloscCodec, BloscShuffle, Crc32cCodec
 
 from hoilgen.errors import UserError
 
 FORMAT = "hoil-shard"
-VERSION = 1
-READABLE_VERSIONS = (1,)
+VERSION = 2  # 2: a crc32c checksum ends every chunk, and every chunk is stored (zeros too)
+READABLE_VERSIONS = (1, 2)
+MAX_POINTS = 1 << 31  # the most points, frames and beams a shard may claim, and the largest chunk
+MAX_FRAMES = 1 << 20
+MAX_BEAMS = 1 << 16
+MAX_CHUNK_BYTES = 1 << 28
 
 SMPL_JOINTS = (
     "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle",
@@ -62,6 +69,8 @@ class ArraySpec:
     frame: str
     description: str
     optional: bool = False
+    values: str = ""  # the values' range, a key of VALUE_RULES ("" when only cross-array checks apply)
+    zeros_valid: bool = False  # a whole chunk of zeros is valid data (format v1 did not store such chunks)
 
     @property
     def group(self) -> str:
@@ -73,40 +82,61 @@ class ArraySpec:
 
 
 SCHEMA = (
-    ArraySpec("points/xyz", "float32", ("N", 3), "m", "sensor", "point positions (x forward, y left, z up)"),
+    ArraySpec("points/xyz", "float32", ("N", 3), "m", "sensor", "point positions (x forward, y left, z up)",
+              values="finite"),
     ArraySpec("points/part", "uint8", ("N",), "", "", "class index into attrs classes: 0-23 SMPL body parts "
-              "(SMPL joint order), 24 object, 25 background (ground, wall, distractors)"),
+              "(SMPL joint order), 24 object, 25 background (ground, wall, distractors)", values="class"),
     ArraySpec("points/contact", "uint8", ("N",), "", "", "1 if the point's surface is in human-object contact "
-              "(vertex-to-surface distance < 5 cm), 0 if not; 255 (undefined) exactly on background points"),
+              "(vertex-to-surface distance < 5 cm), 0 if not; 255 (undefined) exactly on background points",
+              values="contact", zeros_valid=True),
     ArraySpec("points/ring", "uint16", ("N",), "", "", "beam that measured the point: index into attrs "
-              "sensor.elevations_deg (beams listed bottom to top)"),
-    ArraySpec("points/intensity", "float32", ("N",), "", "", "return intensity in [0, 1]", optional=True),
+              "sensor.elevations_deg (beams listed bottom to top)", values="beam", zeros_valid=True),
+    ArraySpec("points/intensity", "float32", ("N",), "", "", "return intensity in [0, 1]", optional=True,
+              values="finite", zeros_valid=True),
     ArraySpec("frames/offsets", "int64", ("F+1",), "points", "", "frame i owns points offsets[i]:offsets[i+1]; "
-              "offsets[0] = 0, offsets[F] = n_points"),
+              "offsets[0] = 0, offsets[F] = n_points", zeros_valid=True),
     ArraySpec("frames/keypoints", "float32", ("F", N_KEYPOINTS, 3), "m", "sensor", "the 16 keypoints of attrs "
-              "keypoints: 15 SMPL joints, then the object centroid (zeros when there is no object)"),
+              "keypoints: 15 SMPL joints, then the object centroid (zeros when there is no object)", values="finite"),
     ArraySpec("frames/keypoint_visible", "bool", ("F", N_KEYPOINTS), "", "", "keypoint is valid; the object "
-              "keypoint (15) is false when object_present is false"),
+              "keypoint (15) is false when object_present is false", values="bool", zeros_valid=True),
     ArraySpec("frames/keypoint_contact", "uint8", ("F", N_KEYPOINTS), "", "", "1 if any vertex of the "
-              "keypoint's body part (or, for the object keypoint, of the object) is in contact, else 0"),
-    ArraySpec("frames/joints", "float32", ("F", 24, 3), "m", "sensor", "the 24 SMPL joints"),
+              "keypoint's body part (or, for the object keypoint, of the object) is in contact, else 0",
+              values="flag", zeros_valid=True),
+    ArraySpec("frames/joints", "float32", ("F", 24, 3), "m", "sensor", "the 24 SMPL joints", values="finite"),
     ArraySpec("frames/body_pose", "float32", ("F", 72), "rad", "world", "axis-angle rotation of the 24 SMPL "
-              "joints, root first (the root rotation is relative to the world frame)"),
-    ArraySpec("frames/betas", "float32", ("F", "B"), "", "", "body shape coefficients of the body model"),
-    ArraySpec("frames/transl", "float32", ("F", 3), "m", "world", "body translation"),
-    ArraySpec("frames/object_present", "bool", ("F",), "", "", "the frame has an object"),
-    ArraySpec("frames/object_id", "int16", ("F",), "", "", "key into attrs objects; -1 when no object"),
+              "joints, root first (the root rotation is relative to the world frame)", values="finite",
+              zeros_valid=True),
+    ArraySpec("frames/betas", "float32", ("F", "B"), "", "", "body shape coefficients of the body model",
+              values="finite", zeros_valid=True),
+    ArraySpec("frames/transl", "float32", ("F", 3), "m", "world", "body translation", values="finite"),
+    ArraySpec("frames/object_present", "bool", ("F",), "", "", "the frame has an object", values="bool",
+              zeros_valid=True),
+    ArraySpec("frames/object_id", "int16", ("F",), "", "", "key into attrs objects; -1 when no object",
+              zeros_valid=True),
     ArraySpec("frames/object_pose", "float32", ("F", 4, 4), "m", "world", "object template-to-world "
-              "transform (may scale); identity when no object"),
+              "transform (may scale); identity when no object", values="finite"),
     ArraySpec("frames/sensor_pose", "float32", ("F", 4, 4), "m", "world", "rigid sensor-to-world transform: "
-              "world = R @ sensor + t"),
+              "world = R @ sensor + t", values="finite"),
     ArraySpec("frames/box", "float32", ("F", 7), "m, rad", "sensor", "human box: centre xyz, size (length, "
-              "width, height), yaw about z"),
-    ArraySpec("frames/sequence", "int32", ("F",), "", "", "index into attrs sequences"),
-    ArraySpec("frames/frame_index", "int32", ("F",), "", "", "frame number within its sequence"),
+              "width, height), yaw about z", values="finite"),
+    ArraySpec("frames/sequence", "int32", ("F",), "", "", "index into attrs sequences", values="sequence",
+              zeros_valid=True),
+    ArraySpec("frames/frame_index", "int32", ("F",), "", "", "frame number within its sequence", values="count",
+              zeros_valid=True),
     ArraySpec("frames/seed", "uint64", ("F",), "", "", "the frame's random seed (hoilgen.seeding.seed)"),
 )
 SPECS = {spec.name: spec for spec in SCHEMA}
+_NAMES = {spec.key: spec.name for spec in SCHEMA}
+VALUE_RULES = {  # ArraySpec.values: what a bad point or frame holds (the reader refuses it, the validator counts)
+    "finite": "non-finite values",
+    "class": "a class outside 0..25",
+    "contact": "a contact other than 0, 1 and 255",
+    "beam": "a beam not below the sensor's {beams} beams",
+    "bool": "values other than true and false",
+    "flag": "values other than 0 and 1",
+    "sequence": "a sequence that is not an index into attribute sequences ({sequences})",
+    "count": "a negative value",
+}
 POINT_KEYS = tuple(s.key for s in SCHEMA if s.group == "points")
 FRAME_KEYS = tuple(s.key for s in SCHEMA if s.group == "frames" and s.key != "offsets")
 
@@ -280,8 +310,9 @@ class ShardWriter:
                 shape=shape,
                 dtype=spec.dtype,
                 chunks=(chunk,) + tuple(int(t) for t in tail),
-                compressors=[_codec(spec.dtype)],
+                compressors=[_codec(spec.dtype), Crc32cCodec()],
                 fill_value=0,
+                config={"write_empty_chunks": True},
                 dimension_names=dims,
                 attributes={"units": spec.units, "frame": spec.frame, "description": spec.description},
             )
@@ -389,7 +420,12 @@ class ShardWriter:
 
 
 class Shard:
-    """An opened, checked shard. Arrays are read on demand; ``offsets`` is held in memory."""
+    """An opened, checked shard. Arrays are read on demand; ``offsets`` is held in memory.
+
+    Every block it returns has been checked against the values rules of :data:`SCHEMA` (finite
+    coordinates, classes 0..25, beams below the sensor's, ...): a damaged chunk or a bad value is a
+    one-line :class:`UserError` naming the shard, the array and the first bad point or frame.
+    """
 
     def __init__(self, path: Path, attrs: dict[str, Any], arrays: dict[str, Any], offsets: np.ndarray) -> None:
         self.path = path
@@ -397,6 +433,7 @@ class Shard:
         self._arrays = arrays
         self.offsets = offsets
         self.offsets.setflags(write=False)
+        self._limits = {"beams": _n_beams(attrs), "sequences": len(attrs["sequences"])}
 
     @property
     def n_frames(self) -> int:
@@ -429,7 +466,7 @@ class Shard:
     def points(self, start: int, stop: int, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
         """Point arrays ``[start, stop)`` (point indices), one read per array; ``keys`` limits which."""
         start, stop = _check_range(start, stop, self.n_points, "point")
-        return {k: self._arrays[k][start:stop] for k in self._select(self.point_keys, keys)}
+        return {k: self._read(k, start, stop) for k in self._select(self.point_keys, keys)}
 
     def frames(self, start: int, stop: int, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
         """Frames ``[start, stop)``: their frame arrays, their points (concatenated) and ``offsets`` (relative,
@@ -438,7 +475,7 @@ class Shard:
         start, stop = _check_range(start, stop, self.n_frames, "frame")
         keys = None if keys is None else set(keys)
         block = self.points(int(self.offsets[start]), int(self.offsets[stop]), keys)
-        block.update({k: self._arrays[k][start:stop] for k in self._select(FRAME_KEYS, keys)})
+        block.update({k: self._read(k, start, stop) for k in self._select(FRAME_KEYS, keys)})
         block["offsets"] = self.offsets[start:stop + 1] - self.offsets[start]
         return block
 
@@ -450,6 +487,21 @@ class Shard:
         if unknown:
             raise KeyError(f"{self.path} has no array(s) {sorted(unknown)}")
         return tuple(k for k in available if k in keys)
+
+    def _read(self, key: str, start: int, stop: int) -> np.ndarray:
+        """Rows ``[start, stop)`` of array ``key``, decoded and checked against its values rule."""
+        values = self._decode(key, start, stop)
+        spec = SPECS[_NAMES[key]]
+        bad = _bad_rows(spec, values, self._limits)
+        if bad.any():
+            unit = "point" if spec.group == "points" else "frame"
+            raise UserError(f"{self.path}: {spec.name} has {unit}(s) with {_rule_text(spec, self._limits)} "
+                            f"(first at {unit} {start + int(np.argmax(bad))}); the shard is corrupt")
+        return values
+
+    def _decode(self, key: str, start: int, stop: int) -> np.ndarray:
+        """Rows ``[start, stop)`` of array ``key`` as stored (a damaged chunk is a ``UserError``)."""
+        return _decode(self.path, _NAMES[key], self._arrays[key], start, stop)
 
     def frame(self, i: int) -> dict[str, np.ndarray]:
         """Frame ``i``: its points and its per-frame values (leading frame axis dropped)."""
@@ -463,7 +515,11 @@ class Shard:
 
 
 def open_shard(path: str | os.PathLike[str]) -> Shard:
-    """Open a shard, checking format, version, array dtypes and shapes and the offsets; ``UserError`` if not."""
+    """Open a shard, checking format, version, attributes, array dtypes, shapes, sizes and stored chunks
+    (every chunk the shapes imply, checksummed from version 2 on) and the offsets; ``UserError`` if not.
+
+    Nothing is allocated from what the metadata claims before it has been checked against the size caps
+    and the chunks on disk."""
     path = Path(path)
     if not path.is_dir():
         raise UserError(f"{path} is not a hoil shard: no such directory")
@@ -473,40 +529,138 @@ def open_shard(path: str | os.PathLike[str]) -> Shard:
         group = zarr.open_group(path, mode="r", zarr_format=3)
         attrs = dict(group.attrs)
     except Exception as exc:  # zarr raises several types for a folder that is not a group
-        raise UserError(f"{path} is not a hoil shard: {type(exc).__name__}: {exc}") from None
+        raise UserError(f"{path} is not a hoil shard: {type(exc).__name__}: {_one_line(exc)}") from None
     if attrs.get("format") != FORMAT:
         found = "missing" if "format" not in attrs else repr(attrs["format"])
         raise UserError(f"{path} is not a hoil shard: its format attribute is {found}, expected {FORMAT!r}")
     version = attrs.get("version")
-    if version not in READABLE_VERSIONS:
+    if type(version) is not int or version not in READABLE_VERSIONS:
         readable = ", ".join(str(v) for v in READABLE_VERSIONS)
-        raise UserError(f"{path}: unsupported shard version {version} (this hoil reads {readable})")
+        raise UserError(f"{path}: unsupported shard version {version!r} (this hoil reads {readable})")
+    problems = _attribute_problems(attrs)
+    if problems:
+        raise UserError(f"{path} is not a valid hoil shard: {problems[0]}")
 
+    for name in ("points", "frames"):
+        if not (path / name / "zarr.json").is_file():
+            raise UserError(f"{path} is not a valid hoil shard: group {name} is missing (no {name}/zarr.json)")
     arrays: dict[str, Any] = {}
     sizes: dict[str, int] = {}
     for spec in SCHEMA:
-        try:
-            array = group[spec.name]
-        except KeyError:
-            if spec.optional:
-                continue
-            raise UserError(f"{path} is not a valid hoil shard: array {spec.name} is missing") from None
-        if not isinstance(array, zarr.Array):
-            raise UserError(f"{path} is not a valid hoil shard: {spec.name} is not an array")
-        if np.dtype(array.dtype) != np.dtype(spec.dtype):
-            raise UserError(f"{path} is not a valid hoil shard: {spec.name} has dtype {array.dtype}, "
-                            f"expected {spec.dtype}")
+        array = _open_array(path, group, spec)
+        if array is None:
+            continue
         _check_shape(path, spec, tuple(array.shape), sizes)
+        _check_codecs(path, spec, array, version)
         arrays[spec.key] = array
-    offsets = np.asarray(arrays["offsets"][:], np.int64)
+    for size, cap, what in ((sizes["N"], MAX_POINTS, "points"), (sizes["F"], MAX_FRAMES, "frames")):
+        if size > cap:
+            raise UserError(f"{path} is not a valid hoil shard: its arrays claim {size} {what}, more than "
+                            f"a shard may hold ({cap})")
+    for spec in SCHEMA:
+        if spec.key in arrays:
+            _check_chunks(path, spec, arrays[spec.key], version)
+    offsets = np.asarray(_decode(path, "frames/offsets", arrays["offsets"], 0, sizes["F"] + 1), np.int64)
     problem = _offsets_problem(offsets, sizes["N"])
     if problem:
         raise UserError(f"{path} is not a valid hoil shard: frames/offsets {problem}")
     for key, size in (("n_frames", sizes["F"]), ("n_points", sizes["N"])):
-        if attrs.get(key) != size:
+        if type(attrs.get(key)) is not int or attrs.get(key) != size:
             raise UserError(f"{path} is not a valid hoil shard: attribute {key} is {attrs.get(key)!r}, "
                             f"the arrays hold {size}")
     return Shard(path, attrs, arrays, offsets)
+
+
+def _open_array(path: Path, group: zarr.Group, spec: ArraySpec) -> zarr.Array | None:
+    """The array ``spec`` names, with its dtype checked; None for an absent optional array."""
+    try:
+        array = group[spec.name]
+    except KeyError:
+        if spec.optional:
+            return None
+        raise UserError(f"{path} is not a valid hoil shard: array {spec.name} is missing") from None
+    except Exception as exc:  # zarr raises several types for unreadable metadata
+        raise UserError(f"{path} is not a valid hoil shard: the metadata of {spec.name} cannot be read "
+                        f"({type(exc).__name__}: {_one_line(exc)})") from None
+    if not isinstance(array, zarr.Array):
+        raise UserError(f"{path} is not a valid hoil shard: {spec.name} is not an array")
+    if np.dtype(array.dtype) != np.dtype(spec.dtype):
+        raise UserError(f"{path} is not a valid hoil shard: {spec.name} has dtype {array.dtype}, "
+                        f"expected {spec.dtype}")
+    return array
+
+
+def _check_codecs(path: Path, spec: ArraySpec, array: zarr.Array, version: int) -> None:
+    """A regular chunk grid of sane chunks; from version 2 on, a crc32c checksum ends each chunk."""
+    chunk_bytes = math.prod(array.chunks) * np.dtype(spec.dtype).itemsize
+    if chunk_bytes > MAX_CHUNK_BYTES:
+        raise UserError(f"{path} is not a valid hoil shard: {spec.name} has chunks {tuple(array.chunks)} of "
+                        f"{chunk_bytes} bytes, more than a chunk may hold ({MAX_CHUNK_BYTES})")
+    if version >= 2 and not isinstance(array.metadata.codecs[-1], Crc32cCodec):
+        raise UserError(f"{path} is not a valid hoil shard: {spec.name} has no crc32c checksum "
+                        f"(format v{version} stores one in every chunk)")
+
+
+def _check_chunks(path: Path, spec: ArraySpec, array: zarr.Array, version: int) -> None:
+    """Every chunk the array's shape implies is stored: zarr would read a missing one as zeros.
+
+    Format v1 writers left out chunks of zeros, so in v1 shards only arrays where such a chunk cannot
+    be valid data are checked. At most one more chunk key than is stored is built, whatever the shape."""
+    if version == 1 and spec.zeros_valid:
+        return
+    folder = path / spec.name
+    stored = {str(p.relative_to(folder).as_posix()) for p in folder.rglob("*") if p.is_file()} - {"zarr.json"}
+    grid = tuple(math.ceil(n / c) for n, c in zip(array.shape, array.chunks))
+    for coords in itertools.product(*(range(g) for g in grid)):
+        key = array.metadata.encode_chunk_key(coords)
+        if key not in stored:
+            raise UserError(f"{path} is not a valid hoil shard: {spec.name} chunk {key} is missing "
+                            f"(its shape {tuple(array.shape)} needs {math.prod(grid)} chunks, "
+                            f"{len(stored)} are stored)")
+
+
+def _decode(path: Path, name: str, array: zarr.Array, start: int, stop: int) -> np.ndarray:
+    try:
+        return array[start:stop]
+    except (ValueError, RuntimeError):  # zarr's codecs: a failed checksum, a chunk blosc cannot decode
+        pass
+    rows = int(array.chunks[0])
+    for first in range(start - start % rows, stop, rows):  # find the damaged chunk to name it
+        try:
+            array[first:min(first + rows, stop)]
+        except (ValueError, RuntimeError) as exc:
+            key = array.metadata.encode_chunk_key((first // rows,) + (0,) * (array.ndim - 1))
+            raise UserError(f"{path}: {name} chunk {key} is damaged, truncated or altered "
+                            f"({_one_line(exc).split('.')[0]})") from None
+    raise UserError(f"{path}: {name} rows {start}:{stop} cannot be decoded")
+
+
+def _bad_rows(spec: ArraySpec, values: np.ndarray, limits: Mapping[str, int]) -> np.ndarray:
+    """Which rows (points or frames) of a block of ``spec``'s array break its values rule."""
+    if not spec.values or values.shape[0] == 0:
+        return np.zeros(values.shape[0], bool)
+    kind, a = spec.values, values
+    if kind == "finite":
+        bad = ~np.isfinite(a)
+    elif kind == "class":
+        bad = a > BACKGROUND
+    elif kind == "contact":
+        bad = (a > 1) & (a != CONTACT_UNDEFINED)
+    elif kind == "beam":
+        bad = a >= limits["beams"]
+    elif kind == "bool":
+        bad = a.view(np.uint8) > 1
+    elif kind == "flag":
+        bad = a > 1
+    elif kind == "sequence":
+        bad = (a < 0) | (a >= limits["sequences"])
+    else:
+        bad = a < 0
+    return bad.reshape(len(a), -1).any(axis=1)
+
+
+def _rule_text(spec: ArraySpec, limits: Mapping[str, int]) -> str:
+    return VALUE_RULES[spec.values].format(**limits)
 
 
 def _check_shape(path: Path, spec: ArraySpec, shape: tuple[int, ...], sizes: dict[str, int]) -> None:
@@ -539,26 +693,35 @@ def _offsets_problem(offsets: np.ndarray, n_points: int) -> str | None:
 
 
 def validate_shard(path: str | os.PathLike[str], block_frames: int = 4096, block_points: int = 1 << 20) -> list[str]:
-    """Every problem found in the shard at ``path``, one line each (empty when it is valid).
+    """Every problem found in the shard at ``path``, one line each (empty when it is valid); never raises
+    for a bad shard, so ``--resume`` can redo one.
 
-    Beyond :func:`open_shard`'s checks: attributes, finite values, label ranges (part, contact, ring),
-    contact 255 exactly on background points, object ids and object-keypoint visibility, rigid sensor
-    poses, box sizes. Arrays are read in blocks, so memory stays bounded whatever the shard's size.
+    Beyond :func:`open_shard`'s checks (attributes, shapes, sizes, every chunk stored): every chunk decodes
+    (and, from version 2 on, matches its checksum), each array's values rule, contact 255 exactly on
+    background points, object ids and object-keypoint visibility, rigid sensor poses, box sizes. Arrays
+    are read in blocks, so memory stays bounded whatever the shard's size.
     """
     try:
         shard = open_shard(path)
     except UserError as exc:
         return [str(exc)]
-    problems = _attribute_problems(shard.attrs)
+    lines: list[str] = []
     tally = _Tally()
-    for start in range(0, shard.n_frames, max(1, int(block_frames))):
-        stop = min(start + max(1, int(block_frames)), shard.n_frames)
-        _check_frames({k: shard._arrays[k][start:stop] for k in FRAME_KEYS}, shard.attrs, start, tally)
-    n_beams = _n_beams(shard.attrs)
-    for start in range(0, shard.n_points, max(1, int(block_points))):
-        stop = min(start + max(1, int(block_points)), shard.n_points)
-        _check_points(shard.points(start, stop), n_beams, start, tally)
-    return [f"{shard.path}: {p}" for p in problems + tally.lines()]
+    for group, keys, n, step in (("frames", FRAME_KEYS, shard.n_frames, block_frames),
+                                 ("points", shard.point_keys, shard.n_points, block_points)):
+        step = max(1, int(step))
+        for start in range(0, n, step):
+            stop = min(start + step, n)
+            block = {}
+            for key in keys:
+                try:
+                    block[key] = shard._decode(key, start, stop)
+                except UserError as exc:
+                    lines.append(str(exc))
+            if len(block) == len(keys):
+                _check_block(group, block, shard, start, tally)
+    lines += [f"{shard.path}: {p}" for p in tally.lines()]
+    return list(dict.fromkeys(lines))
 
 
 class _Tally:
@@ -583,50 +746,81 @@ def _n_beams(attrs: Mapping[str, Any]) -> int:
     return len(table) if isinstance(table, list) else 0
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _attribute_problems(attrs: Mapping[str, Any]) -> list[str]:
+    """What is wrong with the group attributes, one phrase each (readers rely on every one of these)."""
     problems = []
     if attrs.get("source") not in SOURCES:
         problems.append(f"attribute source is {attrs.get('source')!r}, expected one of {', '.join(SOURCES)}")
-    if list(attrs.get("classes", [])) != list(CLASSES):
-        problems.append("attribute classes differs from the 26 classes of format v1")
-    if list(attrs.get("keypoints", [])) != list(KEYPOINTS):
-        problems.append("attribute keypoints differs from the 16 keypoints of format v1")
-    if _n_beams(attrs) == 0:
-        problems.append("attribute sensor has no beam table (elevations_deg)")
+    if attrs.get("classes") != list(CLASSES):
+        problems.append("attribute classes differs from the 26 classes of the format")
+    if attrs.get("keypoints") != list(KEYPOINTS):
+        problems.append("attribute keypoints differs from the 16 keypoints of the format")
+    if not isinstance(attrs.get("dataset"), str):
+        problems.append(f"attribute dataset is {_short(attrs.get('dataset'))}, expected a name")
+    sensor = attrs.get("sensor")
+    beams = sensor.get("elevations_deg") if isinstance(sensor, Mapping) else None
+    if not isinstance(sensor, Mapping) or not isinstance(sensor.get("name", ""), str):
+        problems.append(f"attribute sensor is {_short(sensor)}, expected a sensor table (Sensor.to_dict())")
+    elif not (isinstance(beams, list) and 0 < len(beams) <= MAX_BEAMS
+              and all(_is_number(b) and abs(b) <= 90 for b in beams)):
+        problems.append(f"attribute sensor has elevations_deg {_short(beams)}, expected a beam table "
+                        f"(1 to {MAX_BEAMS} elevations in -90..90 deg)")
     fps = attrs.get("fps")
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
-        problems.append(f"attribute fps is {fps!r}, expected a positive number")
-    if not isinstance(attrs.get("sequences"), list):
-        problems.append("attribute sequences is not a list")
+    if not _is_number(fps) or not fps > 0:
+        problems.append(f"attribute fps is {_short(fps)}, expected a positive number")
+    sequences = attrs.get("sequences")
+    if not isinstance(sequences, list) or not all(isinstance(s, str) for s in sequences):
+        problems.append(f"attribute sequences is {_short(sequences)}, expected a list of sequence names")
     objects = attrs.get("objects")
     if not isinstance(objects, Mapping) or not all(
-            isinstance(v, Mapping) and {"name", "category"} <= set(v) for v in objects.values()):
-        problems.append("attribute objects is not a table of {name, category}")
+            isinstance(v, Mapping) and isinstance(v.get("name"), str) and isinstance(v.get("category"), str)
+            for v in objects.values()):
+        problems.append(f"attribute objects is {_short(objects)}, expected a table of {{name, category}}")
+    elif not all(k.isdigit() and int(k) <= np.iinfo(np.int16).max for k in objects):
+        bad = next(k for k in objects if not (k.isdigit() and int(k) <= np.iinfo(np.int16).max))
+        problems.append(f"attribute objects has id {_short(bad)}, expected ids 0..{np.iinfo(np.int16).max}")
     skipped = attrs.get("skipped")
-    if not isinstance(skipped, Mapping) or not all(isinstance(v, int) and v >= 0 for v in skipped.values()):
-        problems.append("attribute skipped is not a table of counts")
-    for key in ("dataset", "generator", "schema"):
-        if key not in attrs:
-            problems.append(f"attribute {key} is missing")
+    if not isinstance(skipped, Mapping) or not all(type(v) is int and v >= 0 for v in skipped.values()):
+        problems.append(f"attribute skipped is {_short(skipped)}, expected a table of counts")
+    generator = attrs.get("generator")
+    if not isinstance(generator, Mapping) or not isinstance(generator.get("config", {}), Mapping):
+        problems.append(f"attribute generator is {_short(generator)}, expected a table (with a config table)")
+    if "schema" not in attrs:
+        problems.append("attribute schema is missing")
     return problems
+
+
+def _short(value: Any) -> str:
+    """A value for an error line: its repr, cut short."""
+    text = "missing" if value is None else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_block(group: str, block: Mapping[str, np.ndarray], shard: Shard, start: int, tally: _Tally) -> None:
+    """Tally the bad values of one block of the ``group`` (points or frames) arrays."""
+    unit = "point" if group == "points" else "frame"
+    for key, values in block.items():
+        spec = SPECS[_NAMES[key]]
+        if spec.values:
+            tally.note(f"{spec.name}: {{n}} {unit}(s) with {_rule_text(spec, shard._limits)}",
+                       _bad_rows(spec, values, shard._limits), start, unit)
+    (_check_points if group == "points" else _check_frames)(block, shard.attrs, start, tally)
 
 
 def _check_frames(f: Mapping[str, np.ndarray], attrs: Mapping[str, Any], start: int, tally: _Tally) -> None:
     def note(label: str, bad: np.ndarray) -> None:
         tally.note(label, bad, start, "frame")
 
-    n = len(f["sequence"])
-    for key in ("keypoints", "joints", "body_pose", "betas", "transl", "object_pose", "sensor_pose", "box"):
-        note(f"frames/{key}: {{n}} frame(s) with non-finite values", ~np.isfinite(f[key].reshape(n, -1)).all(axis=1))
-    note("frames/keypoint_contact: {n} frame(s) with values other than 0 and 1",
-         (f["keypoint_contact"] > 1).any(axis=1))
     present = f["object_present"]
     note("frames/keypoint_visible: {n} frame(s) with a visible object keypoint but no object",
          ~present & f["keypoint_visible"][:, OBJECT_KEYPOINT])
     note("frames/object_id: {n} frame(s) where object_id and object_present disagree (-1 means no object)",
          present != (f["object_id"] >= 0))
-    objects = attrs.get("objects")
-    known = np.array([int(k) for k in objects], np.int64) if isinstance(objects, Mapping) else np.zeros(0, np.int64)
+    known = np.array([int(k) for k in attrs["objects"]], np.int64)
     note("frames/object_id: {n} frame(s) whose object is not in attribute objects",
          present & ~np.isin(f["object_id"], known))
     for key in ("sensor_pose", "object_pose"):
@@ -639,26 +833,12 @@ def _check_frames(f: Mapping[str, np.ndarray], attrs: Mapping[str, Any], start: 
         sizes_ok = (f["box"][:, 3:6] > 0).all(axis=1)
     note("frames/sensor_pose: {n} frame(s) that are not rigid (rotation + translation)", ~rigid)
     note("frames/box: {n} frame(s) with a box size <= 0", ~sizes_ok)
-    sequences = attrs.get("sequences")
-    n_seq = len(sequences) if isinstance(sequences, list) else 0
-    note(f"frames/sequence: {{n}} frame(s) whose sequence is not an index into attribute sequences ({n_seq})",
-         (f["sequence"] < 0) | (f["sequence"] >= n_seq))
-    note("frames/frame_index: {n} frame(s) with a negative frame index", f["frame_index"] < 0)
 
 
-def _check_points(p: Mapping[str, np.ndarray], n_beams: int, start: int, tally: _Tally) -> None:
-    def note(label: str, bad: np.ndarray) -> None:
-        tally.note(label, bad, start, "point")
-
-    note("points/xyz: {n} point(s) with non-finite coordinates", ~np.isfinite(p["xyz"]).all(axis=1))
-    note("points/part: {n} value(s) outside 0..25", p["part"] > BACKGROUND)
+def _check_points(p: Mapping[str, np.ndarray], attrs: Mapping[str, Any], start: int, tally: _Tally) -> None:
     contact = p["contact"]
-    note("points/contact: {n} value(s) other than 0, 1 and 255", (contact > 1) & (contact != CONTACT_UNDEFINED))
-    note("points/contact: {n} point(s) where contact 255 (undefined) and part 25 (background) disagree",
-         (contact == CONTACT_UNDEFINED) != (p["part"] == BACKGROUND))
-    note(f"points/ring: {{n}} value(s) not below the sensor's {n_beams} beams", p["ring"] >= n_beams)
-    if "intensity" in p:
-        note("points/intensity: {n} non-finite value(s)", ~np.isfinite(p["intensity"]))
+    tally.note("points/contact: {n} point(s) where contact 255 (undefined) and part 25 (background) disagree",
+               (contact == CONTACT_UNDEFINED) != (p["part"] == BACKGROUND), start, "point")
 
 
 # ----------------------------------------------------------------------------------------------- helpers
@@ -700,6 +880,10 @@ def _plain(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     return value
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:200]
 
 
 def _check_range(start: int, stop: int, n: int, what: str) -> tuple[int, int]:

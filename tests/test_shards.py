@@ -84,7 +84,7 @@ def test_round_trip_of_frames_points_and_attributes(tmp_path):
     assert shard.frames(5, 5)["xyz"].shape == (0, 3)
     np.testing.assert_array_equal(shard.points(10, 40)["part"], np.concatenate([r.part for r in records])[10:40])
     attrs = shard.attrs
-    assert attrs["format"] == "hoil-shard" and attrs["version"] == 1 and attrs["source"] == "procedural"
+    assert attrs["format"] == "hoil-shard" and attrs["version"] == 2 and attrs["source"] == "procedural"
     assert attrs["classes"] == list(CLASSES) and attrs["keypoints"] == list(KEYPOINTS)
     assert attrs["sequences"] == [f"s{k}" for k in range(6)]
     assert attrs["objects"] == {"0": OBJECTS[0], "3": OBJECTS[3]}
@@ -234,7 +234,7 @@ def test_open_shard_rejects_what_is_not_a_readable_shard(tmp_path):
         open_shard(tmp_path / "other.zarr")
     path = write_shard(tmp_path / "v.zarr", 10)
     _corrupt(path, attrs={"version": 7})
-    with pytest.raises(UserError, match=r"unsupported shard version 7 \(this hoil reads 1\)"):
+    with pytest.raises(UserError, match=r"unsupported shard version 7 \(this hoil reads 1, 2\)"):
         open_shard(path)
     path = write_shard(tmp_path / "o.zarr", 10)
     _corrupt(path, "frames/offsets", 5, 1)
@@ -260,17 +260,17 @@ def test_open_shard_rejects_what_is_not_a_readable_shard(tmp_path):
 @pytest.mark.parametrize(
     "array, index, value, message",
     [
-        ("points/part", 3, 30, "points/part: 1 value(s) outside 0..25 (first at point 3)"),
-        ("points/contact", 4, 7, "points/contact: 1 value(s) other than 0, 1 and 255"),
-        ("points/ring", slice(2, 5), 16, "points/ring: 3 value(s) not below the sensor's 16 beams (first at point 2)"),
-        ("points/xyz", (6, 1), np.nan, "points/xyz: 1 point(s) with non-finite coordinates (first at point 6)"),
+        ("points/part", 3, 30, "points/part: 1 point(s) with a class outside 0..25 (first at point 3)"),
+        ("points/contact", 4, 7, "points/contact: 1 point(s) with a contact other than 0, 1 and 255"),
+        ("points/ring", slice(2, 5), 16, "points/ring: 3 point(s) with a beam not below the sensor's 16 beams (first at point 2)"),
+        ("points/xyz", (6, 1), np.nan, "points/xyz: 1 point(s) with non-finite values (first at point 6)"),
         ("frames/keypoint_visible", (2, 15), True,
          "frames/keypoint_visible: 1 frame(s) with a visible object keypoint"),
         ("frames/object_id", 0, 5, "frames/object_id: 1 frame(s) whose object is not in attribute objects"),
         ("frames/object_id", 1, -1, "frames/object_id: 1 frame(s) where object_id and object_present disagree"),
         ("frames/sensor_pose", (4, 0, 0), 2.0, "frames/sensor_pose: 1 frame(s) that are not rigid"),
         ("frames/box", (3, 4), 0.0, "frames/box: 1 frame(s) with a box size <= 0 (first at frame 3)"),
-        ("frames/sequence", 7, 9, "frames/sequence: 1 frame(s) whose sequence is not an index"),
+        ("frames/sequence", 7, 9, "frames/sequence: 1 frame(s) with a sequence that is not an index"),
         ("frames/keypoint_contact", (1, 3), 4, "frames/keypoint_contact: 1 frame(s) with values other than 0 and 1"),
     ],
 )
@@ -313,7 +313,7 @@ def test_validate_command_prints_ok_or_problems_and_exits_2(tmp_path, capsys):
     code, out, err = _cli(["validate", str(good), str(bad), str(tmp_path / "nope")], capsys)
     lines = out.strip().splitlines()
     assert code == 2 and lines[0] == f"{good}: OK" and len(lines) == 3
-    assert "points/part: 1 value(s) outside 0..25" in lines[1]
+    assert "points/part: 1 point(s) with a class outside 0..25" in lines[1]
     assert lines[2] == f"{tmp_path / 'nope'} is not a hoil shard: no such directory"
     assert err == ""
 
