@@ -212,11 +212,12 @@ def export_command(
     path: Path = typer.Argument(..., help="a shard directory"),
     frame: int = typer.Option(..., "--frame", help="frame to export"),
     out: Path = typer.Option(..., "--out", help="PLY file to write"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace --out if it exists"),
 ) -> None:
     """Write one frame's points as a PLY point cloud coloured by part (Open3D, MeshLab and trimesh read it)."""
     from hoilgen import inspect
 
-    print(f"wrote {inspect.export_ply(path, frame, out)}")
+    print(f"wrote {inspect.export_ply(path, frame, out, overwrite=overwrite)}")
 
 
 # --- datasets, preview (library: hoilgen.sources.procedural.listing, hoilgen.contact_sheet) ---------

@@ -187,8 +187,13 @@ def draw_frame(path: str | os.PathLike[str], index: int, out: str | os.PathLike[
     return out
 
 
-def export_ply(path: str | os.PathLike[str], index: int, out: str | os.PathLike[str]) -> Path:
-    """Write one frame as a binary PLY point cloud: xyz (sensor frame), rgb by part, part and contact."""
+def export_ply(path: str | os.PathLike[str], index: int, out: str | os.PathLike[str], overwrite: bool = False) -> Path:
+    """Write one frame as a binary PLY point cloud: xyz (sensor frame), rgb by part, part and contact.
+
+    An existing ``out`` is replaced only with ``overwrite``; the file appears only once complete."""
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
     shard = open_shard(path)
     f = _frame(shard, index)
     n = len(f["part"])
@@ -206,12 +211,14 @@ def export_ply(path: str | os.PathLike[str], index: int, out: str | os.PathLike[
         "property uchar red\nproperty uchar green\nproperty uchar blue\n"
         "property uchar part\nproperty uchar contact\nend_header\n"
     )
-    out = Path(out)
+    partial = out.with_name(f".{out.name}.partial")
     try:
-        with open(out, "wb") as fh:
+        with open(partial, "wb") as fh:
             fh.write(header.encode("ascii"))
             fh.write(vertex.tobytes())
+        os.replace(partial, out)
     except OSError as exc:
+        partial.unlink(missing_ok=True)
         raise UserError(f"cannot write {out}: {exc.strerror or exc}") from None
     return out
 

@@ -85,3 +85,21 @@ def test_bad_paths_and_frames_are_user_errors(shard_path, tmp_path):
         inspect.draw_frame(shard_path, -1, tmp_path / "x.png")
     with pytest.raises(UserError, match="cannot write"):
         inspect.export_ply(shard_path, 0, tmp_path / "missing-dir" / "x.ply")
+
+
+def test_export_replaces_an_existing_file_only_with_overwrite(shard_path, tmp_path, capsys):
+    from hoilgen.cli import main
+
+    ply = tmp_path / "frame.ply"
+    ply.write_bytes(b"precious")
+    with pytest.raises(UserError, match="exists; pass --overwrite"):
+        inspect.export_ply(shard_path, 1, ply)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["export", str(shard_path), "--frame", "1", "--out", str(ply)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and f"{ply} exists; pass --overwrite" in err and err.count("\n") == 1
+    assert ply.read_bytes() == b"precious"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["export", str(shard_path), "--frame", "1", "--out", str(ply), "--overwrite"])
+    assert exit_info.value.code == 0 and ply.read_bytes().startswith(b"ply\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frame.ply"]
