@@ -492,11 +492,11 @@ class Shard:
         """Rows ``[start, stop)`` of array ``key``, decoded and checked against its values rule."""
         values = self._decode(key, start, stop)
         spec = SPECS[_NAMES[key]]
-        bad = _bad_rows(spec, values, self._limits)
-        if bad.any():
+        if _any_bad(spec, values, self._limits):
             unit = "point" if spec.group == "points" else "frame"
+            first = start + int(np.argmax(_bad_rows(spec, values, self._limits)))
             raise UserError(f"{self.path}: {spec.name} has {unit}(s) with {_rule_text(spec, self._limits)} "
-                            f"(first at {unit} {start + int(np.argmax(bad))}); the shard is corrupt")
+                            f"(first at {unit} {first}); the shard is corrupt")
         return values
 
     def _decode(self, key: str, start: int, stop: int) -> np.ndarray:
@@ -608,8 +608,9 @@ def _check_chunks(path: Path, spec: ArraySpec, array: zarr.Array, version: int) 
     be valid data are checked. At most one more chunk key than is stored is built, whatever the shape."""
     if version == 1 and spec.zeros_valid:
         return
-    folder = path / spec.name
-    stored = {str(p.relative_to(folder).as_posix()) for p in folder.rglob("*") if p.is_file()} - {"zarr.json"}
+    folder = str(path / spec.name)
+    stored = {os.path.join(root, name)[len(folder) + 1:].replace(os.sep, "/")
+              for root, _, names in os.walk(folder) for name in names} - {"zarr.json"}
     grid = tuple(math.ceil(n / c) for n, c in zip(array.shape, array.chunks))
     for coords in itertools.product(*(range(g) for g in grid)):
         key = array.metadata.encode_chunk_key(coords)
@@ -635,28 +636,37 @@ def _decode(path: Path, name: str, array: zarr.Array, start: int, stop: int) -> 
     raise UserError(f"{path}: {name} rows {start}:{stop} cannot be decoded")
 
 
+def _checked_range(spec: ArraySpec, values: np.ndarray, limits: Mapping[str, int]) -> tuple[np.ndarray, Any, Any]:
+    """The values rule of ``spec`` as a range: (view of the values, lowest and highest valid value).
+
+    NaN lies in no range; contact maps 255, 0, 1 to 0, 1, 2 (uint8 wrap-around); bool is checked as bytes."""
+    kind = spec.values
+    if kind == "finite":
+        top = np.finfo(values.dtype).max
+        return values, -top, top
+    if kind == "contact":
+        return values + np.uint8(1), 0, 2
+    if kind == "bool":
+        return values.view(np.uint8), 0, 1
+    top = {"class": BACKGROUND, "beam": limits["beams"] - 1, "flag": 1, "sequence": limits["sequences"] - 1,
+           "count": np.iinfo(values.dtype).max}[kind]
+    return values, 0, top
+
+
+def _any_bad(spec: ArraySpec, values: np.ndarray, limits: Mapping[str, int]) -> bool:
+    """Whether any value breaks the rule: two reductions, no temporary array (the reader's hot path)."""
+    if not spec.values or values.size == 0:
+        return False
+    view, lo, hi = _checked_range(spec, values, limits)
+    return not (lo <= view.min() and view.max() <= hi)
+
+
 def _bad_rows(spec: ArraySpec, values: np.ndarray, limits: Mapping[str, int]) -> np.ndarray:
     """Which rows (points or frames) of a block of ``spec``'s array break its values rule."""
-    if not spec.values or values.shape[0] == 0:
+    if not _any_bad(spec, values, limits):
         return np.zeros(values.shape[0], bool)
-    kind, a = spec.values, values
-    if kind == "finite":
-        bad = ~np.isfinite(a)
-    elif kind == "class":
-        bad = a > BACKGROUND
-    elif kind == "contact":
-        bad = (a > 1) & (a != CONTACT_UNDEFINED)
-    elif kind == "beam":
-        bad = a >= limits["beams"]
-    elif kind == "bool":
-        bad = a.view(np.uint8) > 1
-    elif kind == "flag":
-        bad = a > 1
-    elif kind == "sequence":
-        bad = (a < 0) | (a >= limits["sequences"])
-    else:
-        bad = a < 0
-    return bad.reshape(len(a), -1).any(axis=1)
+    view, lo, hi = _checked_range(spec, values, limits)
+    return ~((view >= lo) & (view <= hi)).reshape(len(values), -1).all(axis=1)
 
 
 def _rule_text(spec: ArraySpec, limits: Mapping[str, int]) -> str:

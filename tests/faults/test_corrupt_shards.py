@@ -19,7 +19,7 @@ import zarr
 from hoil_model.data import DataConfig, ShardDataset
 from hoilgen.cli import main
 from hoilgen.errors import UserError
-from hoilgen.shards import open_shard, validate_shard
+from hoilgen.shards import SCHEMA, _codec, open_shard, validate_shard
 from tests.helpers.shard_fixtures import write_shard
 
 N_FRAMES = 20
@@ -332,3 +332,63 @@ def test_shard_dataset_raises_one_user_error(shard, name):
             dataset[i]
     assert str(shard) in str(info.value) and "\n" not in str(info.value)
 
+
+
+# ----------------------------------------------------------------------------------------------- format v1
+
+
+def _as_version_1(path: Path) -> Path:
+    """Rewrite a shard as format v1 stored it: no checksums, chunks of zeros left out (zarr's default)."""
+    group = zarr.open_group(path, mode="r+")
+    for spec in SCHEMA:
+        if spec.name not in group:
+            continue
+        old = group[spec.name]
+        data = old[:]
+        if spec.key == "keypoint_contact":
+            data[:] = 0  # zeros are valid here: v1 left these chunks out
+        new = group[spec.group].create_array(
+            spec.key, shape=data.shape, dtype=data.dtype, chunks=old.chunks, compressors=[_codec(spec.dtype)],
+            fill_value=0, attributes=dict(old.attrs), overwrite=True, config={"write_empty_chunks": False})
+        new[:] = data
+    group.attrs["version"] = 1
+    return path
+
+
+def test_version_1_shards_are_read_and_their_chunks_checked(shard, capsys):
+    _as_version_1(shard)
+    assert not list((shard / "frames/keypoint_contact").rglob("c/*/*"))
+    opened = open_shard(shard)
+    assert opened.version == 1 and validate_shard(shard) == []
+    assert (opened.frames(0, N_FRAMES)["keypoint_contact"] == 0).all()
+    config = DataConfig(block_frames=8, cache_blocks=2, batch_size=2, workers=0)
+    dataset = ShardDataset([[shard]], config, train=False)
+    assert all(len(dataset[i]["coord"]) for i in range(len(dataset)))
+
+    truncate_chunk("points/part", 1)(shard)
+    problems = validate_shard(shard)
+    assert problems == [f"{shard}: points/part chunk c/1 is damaged, truncated or altered "
+                        "(error during blosc decompression: -1)"]
+    code, _, err = _cli(["inspect", "shard", shard], capsys)
+    _one_error_line(code, err, shard)
+    delete_chunk("points/xyz", 2)(shard)
+    assert validate_shard(shard) == [f"{shard} is not a valid hoil shard: points/xyz chunk c/2/0 is missing "
+                                     "(its shape (3949, 3) needs 4 chunks, 3 are stored)"]
+
+
+# ----------------------------------------------------------------------------------------------- resume
+
+
+def test_resume_redoes_a_kept_shard_that_fails_validation(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["render", "--dataset", "behave", "--frames", "8", "--shard-size", "4", "--out", out,
+            "--range-min", "5", "--range-max", "8"]
+    assert _cli(args, capsys)[0] == 0
+    reference = open_shard(out / "shard-00000.zarr").frames(0, 4)
+    truncate_chunk("points/xyz", 0)(out / "shard-00000.zarr")
+    assert validate_shard(out / "shard-00000.zarr")
+    code, stdout, err = _cli(args + ["--resume"], capsys)
+    assert code == 0 and "(1 shard(s) kept from before)" in stdout, err
+    assert validate_shard(out / "shard-00000.zarr") == []
+    again = open_shard(out / "shard-00000.zarr").frames(0, 4)
+    assert all(np.array_equal(reference[k], again[k]) for k in reference)
