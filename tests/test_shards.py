@@ -1,4 +1,4 @@
-"""Shard format v1: the writer's round trip, byte-identical output, atomic rename, reader checks, validation."""
+"""Shard format v2 (and v1): the writer's round trip, byte-identical output, atomic rename, reader checks, validation."""
 
 from __future__ import annotations
 
