@@ -593,6 +593,9 @@ def _open_array(path: Path, group: zarr.Group, spec: ArraySpec) -> zarr.Array | 
 def _check_codecs(path: Path, spec: ArraySpec, array: zarr.Array, version: int) -> None:
     """A regular chunk grid of sane chunks; from version 2 on, a crc32c checksum ends each chunk."""
     chunk_bytes = math.prod(array.chunks) * np.dtype(spec.dtype).itemsize
+    if min(array.chunks) < 1:
+        raise UserError(f"{path} is not a valid hoil shard: {spec.name} has chunks {tuple(array.chunks)}, "
+                        "but every chunk dimension must be at least 1")
     if chunk_bytes > MAX_CHUNK_BYTES:
         raise UserError(f"{path} is not a valid hoil shard: {spec.name} has chunks {tuple(array.chunks)} of "
                         f"{chunk_bytes} bytes, more than a chunk may hold ({MAX_CHUNK_BYTES})")

@@ -217,6 +217,12 @@ STORAGE = {
     "point arrays claim more than their chunks hold": (huge_points(20_000), "chunk"),
     "frame arrays claim 1e9 frames": (huge_frames(1_000_000_000), "frames"),
     "one chunk claims 1e10 rows": (huge_chunk("points/xyz", 10_000_000_000), "points/xyz"),
+    "zero-sized chunks": (huge_chunk("points/part", 0), "points/part"),
+    "negative shape": (edit_json("points/xyz", lambda d: d["shape"].__setitem__(0, -5)), "points/xyz"),
+    "shape not integers": (edit_json("frames/box", lambda d: d["shape"].__setitem__(0, 1e30)), "frames/box"),
+    "chunk keys of another encoding": (edit_json("points/xyz", lambda d: d["chunk_key_encoding"]["configuration"]
+                                                 .__setitem__("separator", ".")), "points/xyz chunk c.0.0"),
+    "unknown codec": (edit_json("points/ring", lambda d: d["codecs"].append({"name": "nosuch"})), "points/ring"),
     "frame array one frame short": (_recreate("frames/box", -1), "frames/box"),
     "frame array one frame long": (_recreate("frames/keypoint_contact", 1), "frames/keypoint_contact"),
 }
