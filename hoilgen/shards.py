@@ -624,6 +624,7 @@ def _check_chunks(path: Path, spec: ArraySpec, array: zarr.Array, version: int) 
 
 
 def _decode(path: Path, name: str, array: zarr.Array, start: int, stop: int) -> np.ndarray:
+    """Rows ``[start, stop)`` of ``array``; a chunk that fails to decode is a ``UserError`` naming it."""
     try:
         return array[start:stop]
     except (ValueError, RuntimeError):  # zarr's codecs: a failed checksum, a chunk blosc cannot decode
@@ -657,7 +658,7 @@ def _checked_range(spec: ArraySpec, values: np.ndarray, limits: Mapping[str, int
 
 
 def _any_bad(spec: ArraySpec, values: np.ndarray, limits: Mapping[str, int]) -> bool:
-    """Whether any value breaks the rule: two reductions, no temporary array (the reader's hot path)."""
+    """Whether any value breaks the rule: a min and a max, no mask (the reader's hot path)."""
     if not spec.values or values.size == 0:
         return False
     view, lo, hi = _checked_range(spec, values, limits)
