@@ -43,6 +43,16 @@ from hoilgen.errors import UserError
 PRESETS = ("vlp16", "hdl32e", "hdl64e", "vlp32c", "pandar64", "os1-64", "os1-128", "waymo-top")
 _PRESET_DIR = Path(__file__).with_name("sensor_presets")  # package data (pyproject: sensor_presets/*.toml)
 
+# Limits of a sensor, each beside the dtype or resource it protects.
+RING_DTYPE = np.dtype(np.uint16)  # a point's beam index (Rays.ring, the shard's points/ring)
+MAX_BEAMS = 1024  # RING_DTYPE holds 65,536 beams; the densest spinning LiDARs have 128
+AZIMUTH_INDEX_DTYPE = np.dtype(np.int32)  # a ray's firing column (Rays.azimuth_index)
+MAX_RAYS_PER_TURN = 2**24  # beams x columns of a full sweep: what one frame may cast (~100 bytes a ray)
+MIN_AZIMUTH_STEP_DEG = 360.0 / MAX_RAYS_PER_TURN  # the finest step: one beam at the ray cap
+MAX_RANGE_M = 1000.0  # max_range of a sensor; long-range LiDARs reach 250-500 m
+MAX_ROTATION_HZ = 100.0  # spinning LiDARs turn at 5-20 Hz
+MAX_SENSOR_FILE_BYTES = 1 << 20  # a full 1024-beam table with offsets is ~60 kB of TOML
+
 
 # ----------------------------------------------------------------------------------------------- validation
 
@@ -94,6 +104,16 @@ def _check_keys(data: Any, allowed: set[str], required: set[str], what: str) -> 
         raise UserError(f"{what}: missing key(s) {', '.join(missing)}")
 
 
+def columns_per_turn(azimuth_step_deg: float) -> int:
+    """Distinct firing columns in one turn (the last one stops short of 360°, never on top of column 0)."""
+    return int(math.ceil(360.0 / azimuth_step_deg - 1e-6))
+
+
+def _shown(text: str) -> str:
+    """``text`` as it can stand in a one-line message (quoted and escaped if it holds control characters)."""
+    return text if text.isprintable() else repr(text)
+
+
 def _rigid(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, np.float64)
     if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
@@ -130,8 +150,9 @@ class NoiseModel:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise UserError(f"noise.{name} must be a whole number >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
-        if self.range_sigma_m < 0 or self.beam_bias_sigma_m < 0:
-            raise UserError("noise sigmas must be >= 0")
+        for name in ("range_sigma_m", "beam_bias_sigma_m"):
+            if getattr(self, name) < 0:
+                raise UserError(f"noise.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.drop_prob < 1.0:
             raise UserError(f"noise.drop_prob must be in [0, 1), got {self.drop_prob}")
         if not 0.0 < self.block_keep_fraction <= 1.0:
@@ -170,36 +191,44 @@ class Sensor:
     description: str = ""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise UserError("a sensor needs a non-empty name")
+        if not isinstance(self.name, str) or not self.name.strip() or not self.name.isprintable():
+            raise UserError(f"name must be a non-empty line of printable text, got {self.name!r}")
+        if not isinstance(self.description, str):
+            raise UserError(f"sensor {self.name!r}: description must be text, got {self.description!r}")
         elevations = _beam_table(self.elevations_deg, "elevations_deg", None)
-        if elevations.size == 0:
-            raise UserError(f"sensor {self.name!r}: beams must be at least 1, got 0")
-        if np.any(np.abs(elevations) >= 90.0):
-            raise UserError(f"sensor {self.name!r}: elevations must lie strictly between -90 and 90 degrees")
         n = elevations.size
+        if not 1 <= n <= MAX_BEAMS:
+            raise UserError(f"sensor {self.name!r}: elevations_deg must hold 1 to {MAX_BEAMS} beams, got {n}")
+        if np.any(np.abs(elevations) >= 90.0):
+            raise UserError(f"sensor {self.name!r}: elevations_deg must lie strictly between -90 and 90 degrees")
         offsets = _beam_table(self.origin_offsets_m, "origin_offsets_m", n)
         az_offsets = _beam_table(self.azimuth_offsets_deg, "azimuth_offsets_deg", n)
         if np.any(np.abs(offsets) > 10.0):
             raise UserError(f"sensor {self.name!r}: origin_offsets_m must be within 10 m of the sensor origin")
         if np.any(np.abs(az_offsets) > 180.0):
             raise UserError(f"sensor {self.name!r}: azimuth_offsets_deg must lie in [-180, 180]")
+        _no_repeated_beam(self.name, elevations, offsets, az_offsets)
         step = _number(self.azimuth_step_deg, "azimuth_step_deg")
         hz = _number(self.rotation_hz, "rotation_hz")
         lo, hi = _number(self.min_range, "min_range"), _number(self.max_range, "max_range")
-        if not 0.0 < step <= 360.0:
-            raise UserError(f"sensor {self.name!r}: azimuth_step_deg must be in (0, 360], got {step}")
-        if hz <= 0.0:
-            raise UserError(f"sensor {self.name!r}: rotation_hz must be > 0, got {hz}")
-        if not 0.0 <= lo < hi:
-            raise UserError(f"sensor {self.name!r}: need 0 <= min_range < max_range, got {lo} and {hi}")
+        if not MIN_AZIMUTH_STEP_DEG <= step <= 360.0:
+            raise UserError(f"sensor {self.name!r}: azimuth_step_deg must lie in [{MIN_AZIMUTH_STEP_DEG:.4g}, 360] "
+                            f"degrees, got {step:g}")
+        rays = n * columns_per_turn(step)
+        if rays > MAX_RAYS_PER_TURN:
+            raise UserError(f"sensor {self.name!r}: {n} beams x {columns_per_turn(step)} columns (azimuth_step_deg "
+                            f"{step:g}) make {rays} rays per turn; at most {MAX_RAYS_PER_TURN}")
+        if not 0.0 < hz <= MAX_ROTATION_HZ:
+            raise UserError(f"sensor {self.name!r}: rotation_hz must lie in (0, {MAX_ROTATION_HZ:g}], got {hz:g}")
+        if not 0.0 <= lo < hi <= MAX_RANGE_M:
+            raise UserError(f"sensor {self.name!r}: need 0 <= min_range < max_range <= {MAX_RANGE_M:g} m, "
+                            f"got {lo:g} and {hi:g}")
         if not isinstance(self.noise, NoiseModel):
             raise UserError(f"sensor {self.name!r}: noise must be a NoiseModel")
         for name, value in (("elevations_deg", elevations), ("origin_offsets_m", offsets),
                             ("azimuth_offsets_deg", az_offsets), ("azimuth_step_deg", step),
                             ("rotation_hz", hz), ("min_range", lo), ("max_range", hi)):
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "description", str(self.description))
 
     @property
     def n_beams(self) -> int:
@@ -207,8 +236,8 @@ class Sensor:
 
     @property
     def columns(self) -> int:
-        """Distinct firing columns in one turn (the last one stops short of 360°, never on top of column 0)."""
-        return int(math.ceil(360.0 / self.azimuth_step_deg - 1e-6))
+        """Distinct firing columns in one turn (:func:`columns_per_turn`)."""
+        return columns_per_turn(self.azimuth_step_deg)
 
     @property
     def vfov_deg(self) -> tuple[float, float]:
@@ -242,6 +271,16 @@ class Sensor:
     __hash__ = None  # type: ignore[assignment]
 
 
+def _no_repeated_beam(name: str, elevations: np.ndarray, origins: np.ndarray, azimuths: np.ndarray) -> None:
+    """Two beams at one elevation from one origin and azimuth offset would cast every ray twice."""
+    seen: dict[tuple[float, float, float], int] = {}
+    for b, key in enumerate(zip(elevations.tolist(), origins.tolist(), azimuths.tolist())):
+        if key in seen:
+            raise UserError(f"sensor {name!r}: elevations_deg: beams {seen[key]} and {b} are one beam "
+                            f"({key[0]:g} deg, same origin and azimuth offset)")
+        seen[key] = b
+
+
 def uniform_sensor(
     beams: int,
     vfov: tuple[float, float] = (-10.0, 10.0),
@@ -257,8 +296,8 @@ def uniform_sensor(
 
     The defaults are DAPT's synthetic sensor (±10°, 2650 columns per turn).
     """
-    if isinstance(beams, bool) or not isinstance(beams, (int, np.integer)) or beams <= 0:
-        raise UserError(f"beams must be at least 1, got {beams!r}")
+    if isinstance(beams, bool) or not isinstance(beams, (int, np.integer)) or not 1 <= beams <= MAX_BEAMS:
+        raise UserError(f"beams must be a whole number in [1, {MAX_BEAMS}], got {beams!r}")
     lo, hi = (_number(v, "vfov") for v in vfov)
     if lo >= hi:
         raise UserError(f"the vertical field of view needs low < high, got {lo} .. {hi}")
@@ -286,16 +325,27 @@ def load_sensor(name_or_path: str | Path) -> Sensor:
     if key in PRESETS:
         text = (_PRESET_DIR / f"{key}.toml").read_text("utf-8")
         return _sensor_from_toml_text(text, f"preset {key}", key)
-    path = Path(key)
-    if path.suffix.lower() != ".toml" and not path.exists():
+    path, shown = Path(key), _shown(key)
+    if not key.strip() or (path.suffix.lower() != ".toml" and not path.exists()):
         raise UserError(f"unknown sensor {key!r}; choose one of {', '.join(PRESETS)} or give a .toml file")
+    if path.is_dir():
+        raise UserError(f"sensor file {shown} is a folder, not a .toml file")
+    if not path.exists():
+        raise UserError(f"sensor file {shown} does not exist")
     if not path.is_file():
-        raise UserError(f"sensor file {key} does not exist")
+        raise UserError(f"sensor file {shown} is not a regular file")
     try:
-        text = path.read_text("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read sensor file {key}: {exc}") from None
-    return _sensor_from_toml_text(text, key, path.stem)
+        with path.open("rb") as f:
+            data = f.read(MAX_SENSOR_FILE_BYTES + 1)
+    except OSError as exc:
+        raise UserError(f"cannot read sensor file {shown}: {exc.strerror or exc}") from None
+    if len(data) > MAX_SENSOR_FILE_BYTES:
+        raise UserError(f"sensor file {shown} is larger than {MAX_SENSOR_FILE_BYTES >> 10} KiB: not a sensor table")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"sensor file {shown} is not UTF-8 text (byte {exc.start} is 0x{data[exc.start]:02x})") from None
+    return _sensor_from_toml_text(text, shown, path.stem)
 
 
 def _sensor_from_toml_text(text: str, where: str, default_name: str) -> Sensor:
@@ -313,8 +363,8 @@ def _sensor_from_toml_text(text: str, where: str, default_name: str) -> Sensor:
             raise UserError("give exactly one of azimuth_step_deg or azimuth_steps")
         if "azimuth_steps" in data:
             steps = data["azimuth_steps"]
-            if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-                raise UserError(f"azimuth_steps must be a whole number >= 1, got {steps!r}")
+            if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_RAYS_PER_TURN:
+                raise UserError(f"azimuth_steps must be a whole number in [1, {MAX_RAYS_PER_TURN}], got {steps!r}")
             values["azimuth_step_deg"] = 360.0 / steps
         if ("elevations_deg" in data) == ("beams" in data or "vfov_deg" in data):
             raise UserError("give either elevations_deg or beams with vfov_deg")
@@ -322,7 +372,10 @@ def _sensor_from_toml_text(text: str, where: str, default_name: str) -> Sensor:
             vfov = data.get("vfov_deg")
             if not isinstance(vfov, list) or len(vfov) != 2:
                 raise UserError("vfov_deg must be a list of two numbers [low, high]")
-            uniform = uniform_sensor(data["beams"], tuple(vfov), 1.0)
+            lo, hi = (_number(v, "vfov_deg") for v in vfov)
+            if not -90.0 < lo < hi < 90.0:
+                raise UserError(f"vfov_deg must be [low, high] with -90 < low < high < 90, got [{lo:g}, {hi:g}]")
+            uniform = uniform_sensor(data["beams"], (lo, hi), 1.0)
             values["elevations_deg"] = uniform.elevations_deg
         values["noise"] = NoiseModel.from_dict(_table(data.get("noise", {}), "noise"))
         return Sensor(**values)
@@ -442,8 +495,8 @@ def sensor_rays(
     return Rays(
         origins=np.ascontiguousarray(origins, np.float32),
         directions=np.ascontiguousarray(directions, np.float32),
-        ring=ring.astype(np.uint16),
-        azimuth_index=k.astype(np.int32),
+        ring=ring.astype(RING_DTYPE),
+        azimuth_index=k.astype(AZIMUTH_INDEX_DTYPE),
     )
 
 

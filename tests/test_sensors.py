@@ -104,7 +104,7 @@ def test_user_file_in_the_preset_format_and_its_shorthands(tmp_path):
     [
         ("this is = = not toml", "not valid TOML"),
         ("beams = 0\nvfov_deg = [-1, 1]\nazimuth_steps = 10\nrotation_hz = 10\nmin_range = 0\nmax_range = 9",
-         "beams must be at least 1"),
+         "beams must be a whole number in [1, 1024]"),
         ("beams = 4\nvfov_deg = [3, 1]\nazimuth_steps = 10\nrotation_hz = 10\nmin_range = 0\nmax_range = 9",
          "low < high"),
         ("elevations_deg = [0, 95]\nazimuth_steps = 10\nrotation_hz = 10\nmin_range = 0\nmax_range = 9",
@@ -118,7 +118,7 @@ def test_user_file_in_the_preset_format_and_its_shorthands(tmp_path):
         ("elevations_deg = [0]\nazimuth_steps = 10\nrotation_hz = 10\nmin_range = 0\nmax_range = 9\n"
          "[noise]\ndrop_prob = 1.5", "drop_prob must be in [0, 1)"),
         ("elevations_deg = [0]\nazimuth_step_deg = 0\nrotation_hz = 10\nmin_range = 0\nmax_range = 9",
-         "azimuth_step_deg must be in (0, 360]"),
+         "azimuth_step_deg must lie in [2.146e-05, 360]"),
         ('elevations_deg = ["a"]\nazimuth_steps = 10\nrotation_hz = 10\nmin_range = 0\nmax_range = 9',
          "must be a list of numbers"),
         ("elevations_deg = [0]\nazimuth_steps = 10\nmin_range = 0\nmax_range = 9", "missing key(s) rotation_hz"),
@@ -145,8 +145,8 @@ def test_uniform_sensor_and_its_bad_arguments():
     assert sensor.n_beams == 64 and sensor.vfov_deg == (-10.0, 10.0) and sensor.columns == 2650
     assert np.allclose(np.diff(sensor.elevations_deg), 20 / 63)
     assert uniform_sensor(1, (-2, 4)).elevations_deg.tolist() == [1.0]
-    for beams in (0, -3, 2.5, True):
-        with pytest.raises(UserError, match="beams must be at least 1"):
+    for beams in (0, -3, 2.5, True, 1025, 2**16):
+        with pytest.raises(UserError, match=r"beams must be a whole number in \[1, 1024\]"):
             uniform_sensor(beams)
     with pytest.raises(UserError, match="low < high"):
         uniform_sensor(8, (5.0, 5.0))
