@@ -35,6 +35,58 @@ from hoilgen.sources.frame import Frame, ObjectTemplate
 SKIP_REASONS = ("invalid_input", "degenerate_mesh", "outside_fov", "too_few_points")
 DEFAULT_BEAMS = 64
 LBS_BATCH = 32  # frames posed at once: large enough to amortise, small enough to stay in cache
+MAX_FRAMES = 10**8  # frames of one render: frames/frame_index is i4, and 10^8 frames are ~3 TB of shards
+MAX_SHARDS = 100_000  # shards of one render: their 5-digit names (shard-00000.zarr) sort in order up to here
+MAX_SENSOR_HEIGHT_M = 100.0  # a roof or a mast; from higher no beam reaches a person at the placement ranges
+
+
+@dataclass(frozen=True)
+class Limit:
+    """The values one render option accepts, and the flag that sets it: ``low`` to ``high``, an end
+    excluded where it is ``*_open``; a ``whole`` option takes whole numbers only."""
+
+    flag: str
+    low: float
+    high: float
+    unit: str = ""
+    low_open: bool = False
+    high_open: bool = False
+    whole: bool = False
+
+    def __str__(self) -> str:
+        low, high = (f"{int(v)}" if self.whole else f"{v:g}" for v in (self.low, self.high))
+        text = f"{'(' if self.low_open else '['}{low}, {high}{')' if self.high_open else ']'}"
+        return f"{text} {self.unit}" if self.unit else text
+
+    def check(self, value: Any) -> None:
+        """A one-line UserError naming the flag and its range unless ``value`` lies in the range."""
+        whole = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+        number = whole or (not self.whole and isinstance(value, (float, np.floating)) and math.isfinite(value))
+        if not (number
+                and (self.low < value if self.low_open else self.low <= value)
+                and (value < self.high if self.high_open else value <= self.high)):
+            what = "a whole number" if self.whole else "a number"
+            raise UserError(f"{self.flag} must be {what} in {self}, got {value!r}")
+
+
+# The numeric options of RenderConfig (a pair's limit holds for both its values); defaults are the fields'.
+LIMITS: dict[str, Limit] = {
+    "frames": Limit("--frames", 1, MAX_FRAMES, whole=True),
+    "beams": Limit("--beams", 1, sensors.MAX_BEAMS, whole=True),
+    "vfov": Limit("--vfov", -90.0, 90.0, "deg", low_open=True, high_open=True),
+    "azimuth_step": Limit("--azimuth-step", sensors.MIN_AZIMUTH_STEP_DEG, 360.0, "deg"),
+    "shard_size": Limit("--shard-size", 1, MAX_FRAMES, whole=True),
+    "range_min": Limit("--range-min", 0.0, sensors.MAX_RANGE_M, "m", low_open=True),
+    "range_max": Limit("--range-max", 0.0, sensors.MAX_RANGE_M, "m", low_open=True),
+    "sensor_height": Limit("--sensor-height", 0.0, MAX_SENSOR_HEIGHT_M, "m", low_open=True),
+    "object_prob": Limit("--object-prob", 0.0, 1.0),
+    "wall_prob": Limit("--wall-prob", 0.0, 1.0),
+    "clutter_prob": Limit("clutter_prob", 0.0, 1.0),
+    "min_points": Limit("--min-points", 1, sensors.MAX_RAYS_PER_TURN, whole=True),
+    "contact_threshold": Limit("contact_threshold", 0.0, 1.0, "m", low_open=True),
+    "window_margin": Limit("window_margin", 0.0, 10.0, "m"),
+    "background_depth": Limit("background_depth", 0.0, sensors.MAX_RANGE_M, "m"),
+}
 
 
 @dataclass(frozen=True)
@@ -71,23 +123,28 @@ class RenderConfig:
     def __post_init__(self) -> None:
         if self.beams is not None and self.sensor is not None:
             raise UserError("give --beams (uniform beams) or --sensor (a preset or file), not both")
-        if self.frames < 1:
-            raise UserError(f"--frames must be at least 1, got {self.frames}")
-        if self.shard_size < 1:
-            raise UserError(f"--shard-size must be at least 1, got {self.shard_size}")
-        if self.min_points < 1:
-            raise UserError(f"--min-points must be at least 1, got {self.min_points}")
-        if not 0 < self.range_min <= self.range_max:
-            raise UserError(f"need 0 < --range-min <= --range-max, got {self.range_min} and {self.range_max}")
-        lo, hi = self.sensor_height
-        if not 0 < lo <= hi:
-            raise UserError(f"--sensor-height needs 0 < low <= high, got {lo},{hi}")
-        for name in ("object_prob", "wall_prob", "clutter_prob"):
+        for name, limit in LIMITS.items():
             value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise UserError(f"--{name.replace('_', '-')} must lie in [0, 1], got {value}")
-        if self.contact_threshold <= 0:
-            raise UserError(f"the contact threshold must be positive, got {self.contact_threshold}")
+            if isinstance(value, (tuple, list)) and len(value) != 2:
+                raise UserError(f"{limit.flag} needs two values LO,HI, got {value!r}")
+            for v in value if isinstance(value, (tuple, list)) else () if value is None else (value,):
+                limit.check(v)
+        if not self.range_min <= self.range_max:
+            raise UserError(f"need --range-min <= --range-max, got {self.range_min:g} and {self.range_max:g}")
+        if not self.sensor_height[0] <= self.sensor_height[1]:
+            raise UserError(f"--sensor-height needs LO <= HI, got {self.sensor_height[0]:g},{self.sensor_height[1]:g}")
+        if not self.vfov[0] < self.vfov[1]:
+            raise UserError(f"--vfov needs LO < HI, got {self.vfov[0]:g},{self.vfov[1]:g}")
+        shards = -(-self.frames // self.shard_size)
+        if shards > MAX_SHARDS:
+            raise UserError(f"--frames {self.frames} in shards of --shard-size {self.shard_size} make {shards} "
+                            f"shards; at most {MAX_SHARDS} (a --shard-size of {-(-self.frames // MAX_SHARDS)} or more)")
+        if self.sensor is None:
+            beams = DEFAULT_BEAMS if self.beams is None else self.beams
+            columns = sensors.columns_per_turn(self.azimuth_step)
+            if beams * columns > sensors.MAX_RAYS_PER_TURN:
+                raise UserError(f"--beams {beams} x {columns} columns (--azimuth-step {self.azimuth_step:g}) make "
+                                f"{beams * columns} rays per turn; at most {sensors.MAX_RAYS_PER_TURN}")
         if self.backend not in ("auto",) + raycast.BACKENDS:
             raise UserError(f"unknown --backend {self.backend!r}; choose one of {', '.join(raycast.BACKENDS)}")
 
@@ -148,29 +205,35 @@ class ShardPlan:
         return sum(s.stop - s.start for s in self.slices)
 
 
-def plan_shards(sequences: Iterable[SequenceRef], frames: int, shard_size: int) -> list[ShardPlan]:
-    """Cut the first ``frames`` frames of the concatenated sequences into shards of ``shard_size``.
+def iter_shard_plans(sequences: Iterable[SequenceRef], frames: int, shard_size: int) -> Iterator[ShardPlan]:
+    """Cut the first ``frames`` frames of the concatenated sequences into shards of ``shard_size``,
+    yielding each shard as soon as its last slice is known (memory holds one shard's slices).
 
-    Only ``SequenceRef.n_frames`` is read, so no frame is generated to find where a shard starts.
-    A source with fewer frames gives fewer (or smaller) shards.
+    Only ``SequenceRef.n_frames`` is read, so no frame is generated to find where a shard starts, and
+    no sequence is read past the last frame wanted. A source with fewer frames gives fewer (or smaller) shards.
     """
-    slices: list[list[SequenceSlice]] = []
-    offset = 0
+    index, pieces, room, left = 0, [], shard_size, frames
     for ref in sequences:
-        if offset >= frames:
-            break
-        n = min(int(ref.n_frames), frames - offset)
+        n = min(max(int(ref.n_frames), 0), left)
+        left -= n
         start = 0
         while start < n:
-            shard = (offset + start) // shard_size
-            room = (shard + 1) * shard_size - (offset + start)
             stop = min(n, start + room)
-            while len(slices) <= shard:
-                slices.append([])
-            slices[shard].append(SequenceSlice(ref=ref, start=start, stop=stop))
+            pieces.append(SequenceSlice(ref=ref, start=start, stop=stop))
+            room -= stop - start
             start = stop
-        offset += n
-    return [ShardPlan(index=i, slices=tuple(s)) for i, s in enumerate(slices)]
+            if room == 0:
+                yield ShardPlan(index=index, slices=tuple(pieces))
+                index, pieces, room = index + 1, [], shard_size
+        if left <= 0:
+            break
+    if pieces:
+        yield ShardPlan(index=index, slices=tuple(pieces))
+
+
+def plan_shards(sequences: Iterable[SequenceRef], frames: int, shard_size: int) -> list[ShardPlan]:
+    """Every shard of :func:`iter_shard_plans`: at most :data:`MAX_SHARDS`, as RenderConfig bounds them."""
+    return list(iter_shard_plans(sequences, frames, shard_size))
 
 
 # ----------------------------------------------------------------------------------------------- one frame

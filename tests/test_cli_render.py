@@ -71,7 +71,7 @@ def test_render_inspect_export_end_to_end(tmp_path, capsys):
         (["--beams", "32", "--sensor", "vlp16"], "not both"),
         (["--root", "/nonexistent/behave-release"], "root"),
         (["--vfov", "5,-3"], "--vfov"),
-        (["--beams", "16", "--azimuth-step", "0"], "azimuth_step_deg"),
+        (["--beams", "16", "--azimuth-step", "0"], "--azimuth-step"),
         (["--subjects", "Sub01"], "--subjects select(s) from a release read with --root"),
         (["--root", "/nonexistent", "--every", "0"], "--every"),
     ],

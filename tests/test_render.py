@@ -75,6 +75,21 @@ def test_plan_never_generates_frames():
     assert [p.n_frames for p in plans] == [5, 5, 2]
 
 
+def test_plan_yields_shards_as_they_fill_and_reads_no_sequence_past_the_last_frame():
+    pulled = []
+
+    def endless():
+        while True:
+            pulled.append(len(pulled))
+            yield SequenceRef("behave", f"s{len(pulled)}", 5, 30.0)
+
+    first = next(render.iter_shard_plans(endless(), frames=render.MAX_FRAMES, shard_size=5))
+    assert first.n_frames == 5 and pulled == [0]
+    pulled.clear()
+    assert [p.n_frames for p in render.plan_shards(endless(), frames=10, shard_size=4)] == [4, 4, 2]
+    assert pulled == [0, 1]
+
+
 # ----------------------------------------------------------------------------------------------- one shard
 
 
