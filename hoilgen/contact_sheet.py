@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hoilgen import labels, render
+from hoilgen.body.preview import output_path
 from hoilgen.errors import UserError
 from hoilgen.palette import OBJECT_CLASS, colours_of
 from hoilgen.shards import FrameRecord
@@ -68,10 +69,11 @@ def samples_of(config: render.RenderConfig, count: int) -> list[Sample]:
 
 
 def contact_sheet(config: render.RenderConfig, out: str | os.PathLike[str], count: int = 6) -> Path:
-    """Draw ``count`` sample frames of ``config.dataset`` into the PNG ``out``; returns its path."""
+    """Draw ``count`` sample frames of ``config.dataset`` into the PNG ``out`` (checked first); returns its path."""
     if not 1 <= count <= 12:
         raise UserError(f"--frames must be between 1 and 12 for a contact sheet, got {count}")
-    return _draw(samples_of(config, count), Path(out), config.dataset)
+    out = output_path(out, ".png")
+    return _draw(samples_of(config, count), out, config.dataset)
 
 
 def _side_view(points: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,6 +10,8 @@ directly its normal faces the viewer, coloured by SMPL part (:mod:`hoilgen.palet
 from __future__ import annotations
 
 import io
+import math
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +21,8 @@ from hoilgen.body.model import BodyModel
 from hoilgen.body.pose import SMPL_PARENTS, from_smpl_pose, named_pose
 from hoilgen.errors import UserError
 from hoilgen.palette import colours_of
+
+MAX_ABS_BETA = 10.0  # shape coefficients are in standard deviations of the shape space; past 10 no body looks so
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,9 +44,13 @@ def parse_betas(text: str | None) -> np.ndarray | None:
     if text is None or not text.strip():
         return None
     try:
-        return np.array([float(v) for v in text.split(",")])
+        values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise UserError(f"betas must be comma-separated numbers, got {text!r}") from None
+        values = []
+    if not values or not all(math.isfinite(v) and abs(v) <= MAX_ABS_BETA for v in values):
+        raise UserError(f"--betas must be comma-separated numbers in [-{MAX_ABS_BETA:g}, {MAX_ABS_BETA:g}], "
+                        f"got {text!r}")
+    return np.array(values)
 
 
 def pose_body(model: BodyModel, pose: str = "tpose", betas: np.ndarray | None = None) -> PosedBody:
@@ -161,12 +169,22 @@ def ply_bytes(body: PosedBody) -> bytes:
 
 
 def output_path(path: str | Path, suffix: str) -> Path:
-    """``path`` checked before any work: it must end in ``suffix`` and its folder must exist."""
+    """``path`` checked before any work: it must end in ``suffix``, not be a folder, and its folder must
+    exist and take a new file."""
     path = Path(path)
     if path.suffix.lower() != suffix:
         raise UserError(f"{path}: the output file must end in {suffix}")
-    if not path.parent.is_dir():
-        raise UserError(f"cannot write {path}: folder {path.parent} does not exist")
+    if path.is_dir():
+        raise UserError(f"cannot write {path}: it is a folder")
+    folder = path.parent
+    if not folder.is_dir():
+        why = "is not a folder" if folder.exists() else "does not exist"
+        raise UserError(f"cannot write {path}: {folder} {why}")
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror or exc}") from None
     return path
 
 
