@@ -22,6 +22,12 @@ are documented there), and a user's TOML file in the same format loads the same 
 
 ``Sensor.to_dict`` is stored in every shard so a frame can be re-derived exactly.
 
+Limits (constants below, beside what they protect): at most :data:`MAX_BEAMS` beams (a point's ring is
+u2; real spinning LiDARs have up to 128), at most :data:`MAX_RAYS_PER_TURN` rays in a full sweep (beams x
+columns, what one frame may cast), a range up to :data:`MAX_RANGE_M`, a rate up to :data:`MAX_ROTATION_HZ`,
+no two beams with one elevation, origin and azimuth offset, and a sensor file of at most
+:data:`MAX_SENSOR_FILE_BYTES`.
+
 A frame casts only the rays whose direction falls in an :class:`AngularWindow` around the scene
 (:func:`angular_window`), never a full sweep. Noise acts along each ray, so a noisy point stays on its
 beam's elevation and firing azimuth.
