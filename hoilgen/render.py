@@ -571,10 +571,11 @@ def render_shard(
     generator: dict[str, Any],
     on_frame: Callable[[], None] | None = None,
     models: BodyModels | None = None,
+    overwrite: bool = False,
 ) -> ShardStats:
     """Render one shard's frames into a new shard at ``path`` (written under a temporary name and
-    renamed into place when complete); skipped frames are counted in the shard's ``skipped``.
-    ``models`` may carry body models loaded for earlier shards."""
+    renamed into place when complete; ``overwrite`` replaces a shard already there only then); skipped
+    frames are counted in the shard's ``skipped``. ``models`` may carry body models loaded for earlier shards."""
     sequences = [
         sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor) for piece in plan.slices
     ]
@@ -591,7 +592,7 @@ def render_shard(
     points: list[int] = []
     writer = ShardWriter(
         path, dataset=source.name, source=source.kind, sensor=sensor.to_dict(), fps=float(source.fps),
-        generator=generator, objects=objects, n_betas=n_betas,
+        generator=generator, objects=objects, n_betas=n_betas, overwrite=overwrite,
     )
     with writer:
         for context, frames in sequences:

@@ -7,8 +7,9 @@ Every array is described in the group's ``schema`` attribute (meaning, units, fr
 shard with plain ``zarr`` and understand it from the attributes alone.
 
 :class:`ShardWriter` buffers frames and writes whole chunks (per-frame appends are slow), under a
-temporary name in the same folder, renamed into place only when complete: a crash never leaves a partial
-shard under the final name. Identical input gives byte-identical files (no clocks, no random names).
+temporary name in the same folder (``.NAME.PID-TOKEN.partial``, unique per writer), renamed into place only
+when complete: a crash never leaves a partial shard under the final name, and a replaced shard is swapped out
+only then. Identical input gives byte-identical files (no clocks; only the temporary name is random).
 
 This module stays light (numpy and zarr only): ``hoil_model`` imports it.
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import math
 import os
+import secrets
 import shutil
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -222,9 +224,10 @@ class ShardWriter:
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise FileExistsError(f"{self.path} exists; pass overwrite=True to replace it")
-        self._tmp = self.path.with_name(f".{self.path.name}.partial")
-        if self._tmp.exists():
-            shutil.rmtree(self._tmp)
+        token = f"{os.getpid()}-{secrets.token_hex(4)}"  # two writers of one path never share a name
+        self._tmp = self.path.with_name(f".{self.path.name}.{token}.partial")
+        self._old = self.path.with_name(f".{self.path.name}.{token}.replaced")
+        self._overwrite = bool(overwrite)
         self._attrs = {
             "format": FORMAT,
             "version": VERSION,
@@ -258,7 +261,7 @@ class ShardWriter:
         self._buffered_points = 0
         self._frame_buffer: dict[str, list[Any]] = {k: [] for k in FRAME_KEYS + ("offsets",)}
         self._closed = False
-        self._group = zarr.open_group(self._tmp, mode="w", zarr_format=3)
+        self._group = zarr.open_group(self._tmp, mode="w", zarr_format=3, attributes={"format": FORMAT})
         self._arrays = self._create_arrays()
 
     def _point_keys(self) -> tuple[str, ...]:
@@ -346,25 +349,30 @@ class ShardWriter:
         self._frames_written += m
 
     def close(self) -> Path:
-        """Write what is buffered and the final attributes, then move the shard into place."""
+        """Write what is buffered and the final attributes, then move the shard into place. A shard already
+        at ``path`` (``overwrite=True``) is renamed aside, the new one renamed in, the old one deleted; if
+        anything fails before, the partial is removed and the old shard stays."""
         if self._closed:
             return self.path
-        self._flush_points(final=True)
-        self._flush_frames()
-        attrs = dict(self._attrs)
-        attrs["n_frames"] = self._frames_written
-        attrs["n_points"] = self._points_written
-        attrs["sequences"] = list(self._sequences)
-        attrs["skipped"] = dict(sorted(self._skipped.items()))
-        self._group.attrs.put(attrs)
+        try:
+            self._flush_points(final=True)
+            self._flush_frames()
+            attrs = dict(self._attrs)
+            attrs["n_frames"] = self._frames_written
+            attrs["n_points"] = self._points_written
+            attrs["sequences"] = list(self._sequences)
+            attrs["skipped"] = dict(sorted(self._skipped.items()))
+            self._group.attrs.put(attrs)
+            if os.path.lexists(self.path) and not self._overwrite:
+                raise FileExistsError(f"{self.path} appeared while this shard was written; it was left as it is")
+        except BaseException:
+            self.abort()
+            raise
         self._closed = True
-        if self.path.exists():
-            old = self.path.with_name(f".{self.path.name}.replaced")
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(self.path, old)
+        if os.path.lexists(self.path):
+            os.replace(self.path, self._old)
             os.replace(self._tmp, self.path)
-            shutil.rmtree(old)
+            shutil.rmtree(self._old)
         else:
             os.replace(self._tmp, self.path)
         return self.path

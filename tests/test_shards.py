@@ -122,7 +122,7 @@ def test_writes_whole_chunks_as_it_goes_and_keeps_its_buffer_small(tmp_path):
         writer.add(make_record(rng, 120, sequence="only", frame_index=i))
         assert writer._buffered_points < 256 and len(writer._frame_buffer["offsets"]) < 8
     assert not path.exists(), "nothing under the final name before close"
-    partial = tmp_path / ".big.zarr.partial"
+    (partial,) = tmp_path.glob(".big.zarr.*.partial")
     assert len(list((partial / "points" / "xyz" / "c").iterdir())) >= 40
     writer.close()
     assert path.exists() and not partial.exists()
