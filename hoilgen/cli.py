@@ -170,7 +170,8 @@ def render_command(
         bars.append(tqdm(total=total, unit="frame", desc="render", smoothing=0.1, leave=False))
 
     try:
-        summary = run_render(config, options, on_progress=lambda n: bars[0].update(n), on_start=start)
+        with console.interruptible():  # Ctrl-C / SIGTERM: workers stopped, one line, exit 130 / 143
+            summary = run_render(config, options, on_progress=lambda n: bars[0].update(n), on_start=start)
     finally:
         for bar in bars:
             bar.close()

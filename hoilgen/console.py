@@ -1,12 +1,20 @@
 """Run a Typer app so that every user mistake ends as one line on stderr and exit status 2.
 
-Shared by the ``hoilgen`` and ``hoil`` console scripts; holds no command logic.
+Shared by the ``hoilgen`` and ``hoil`` console scripts; holds no command logic. A command that must stop
+cleanly on Ctrl-C or SIGTERM runs under :func:`interruptible`: the signal raises :class:`Interrupted`
+(Typer would turn a ``KeyboardInterrupt`` into a silent exit 130), the command cleans up and re-raises it,
+and :func:`run` prints its one line and exits 130 (SIGINT) or 143 (SIGTERM).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from typing import Any
 
 import typer
 
@@ -15,7 +23,9 @@ try:  # Typer >= 0.17 ships its own copy of Click; older releases use Click itse
 except ImportError:  # pragma: no cover - depends on the installed Typer
     from click import exceptions as click_exceptions
 
-from hoilgen.errors import UserError
+from hoilgen.errors import Interrupted, UserError
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def make_app(name: str, help: str) -> typer.Typer:
@@ -51,7 +61,33 @@ def _run(app: typer.Typer, prog_name: str, argv: list[str] | None) -> int:
     except UserError as exc:
         print(f"{prog_name}: error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(f"{prog_name}: {exc}", file=sys.stderr)
+        return exc.status
     except (typer.Abort, KeyboardInterrupt):
         print(f"{prog_name}: interrupted", file=sys.stderr)
         return 130
     return rc if isinstance(rc, int) else 0
+
+
+@contextlib.contextmanager
+def interruptible() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`Interrupted` inside this block (main thread only). Only the first
+    signal raises: later ones are ignored, so the cleanup it starts runs to its end."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {s: signal.getsignal(s) for s in _STOP_SIGNALS}
+
+    def stop(signum: int, frame: Any) -> None:
+        for s in _STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    for s in _STOP_SIGNALS:
+        signal.signal(s, stop)
+    try:
+        yield
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)

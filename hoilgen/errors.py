@@ -1,9 +1,27 @@
-"""The one exception type for mistakes a user can fix (bad flag, missing file, corrupt input).
+"""The exception types the CLI reports as one line: mistakes a user can fix (bad flag, missing file, corrupt
+input) and interruptions.
 
 The CLI turns it into a single ``hoilgen: error: ...`` line and exit status 2; library callers
 can catch it like any other exception. Programming errors keep their normal tracebacks.
+:class:`Interrupted` is a command stopped by SIGINT or SIGTERM: one line, exit status 128 + the signal.
 """
 
 
 class UserError(Exception):
     """A problem with the user's input, reported as one line without a traceback."""
+
+
+class Interrupted(Exception):
+    """A command stopped by a signal (SIGINT, SIGTERM); ``status`` is the shell's 128 + signal number."""
+
+    def __init__(self, signum: int, message: str = "interrupted") -> None:
+        super().__init__(signum, message)
+        self.signum = int(signum)
+        self.message = message
+
+    @property
+    def status(self) -> int:
+        return 128 + self.signum
+
+    def __str__(self) -> str:
+        return self.message

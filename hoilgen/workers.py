@@ -6,33 +6,65 @@ under its final name only when complete (:class:`hoilgen.shards.ShardWriter`), s
 interruption (even SIGKILL) ``--resume`` keeps every complete shard that validates and carries
 this render's settings, removes partial ones, and renders the rest: the result is exactly what an
 uninterrupted run gives. Workers are ``spawn``-ed processes (Open3D hangs across ``fork``).
+
+The output folder:
+
+* Everything is checked (dataset, sensor, flags, the source's frames) before ``--out`` is created.
+* Locks (``flock``, released by the OS when the last process holding them dies, so a killed render leaves
+  no stale lock): a whole render holds ``OUT/.hoil-render.lock`` exclusively; part ``K/N`` holds it shared
+  plus ``OUT/.hoil-render-part-K-of-N.lock`` exclusively, and refuses to run beside a part of another
+  ``N`` (their shards overlap). So parts of one array run side by side, a second render of the same
+  part or a whole render beside any part ends in one line. Workers inherit the locks: a killed parent's
+  folder stays locked until its last worker has gone.
+* hoilgen deletes only what it wrote: a ``shard-NNNNN.zarr`` folder whose ``zarr.json`` says format
+  ``hoil-shard`` and that holds only a shard's files, or its own ``.shard-NNNNN.zarr.PID-TOKEN.partial``
+  (``.replaced``: an old shard moved aside during a swap). Anything else there, or any symbolic link,
+  is refused with one line before anything is touched. Holding the lock of a shard's part proves no
+  live process writes its partials, so ``--resume`` and ``--overwrite`` may remove them.
+* ``--overwrite`` and ``--resume`` replace an old shard only once its successor is complete (rename the
+  old aside, the new in, delete the old); shards beyond the new render's count go only at the end of a
+  successful ``--overwrite``. A failed or interrupted run keeps every old shard not yet replaced.
+* SIGINT / SIGTERM (under :func:`hoilgen.console.interruptible`) stop every worker within seconds,
+  remove this run's partials and end in one line with exit status 130 / 143. Workers ignore SIGINT
+  (the parent stops them) and exit by themselves when their parent dies.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
+import json
 import multiprocessing
 import os
 import queue
 import re
 import shutil
+import signal
 import tempfile
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
+from multiprocessing import reduction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hoilgen import __version__, raycast, render
-from hoilgen.errors import UserError
-from hoilgen.shards import open_shard, validate_shard
+from hoilgen.errors import Interrupted, UserError
+from hoilgen.shards import FORMAT, SCHEMA, open_shard, validate_shard
 from hoilgen.sources.base import Source
 from hoilgen.sources.registry import open_source
 
-SHARD_PATTERN = re.compile(r"^\.?shard-(\d{5,})\.zarr(\.partial|\.replaced)?$")
+SHARD_PATTERN = re.compile(
+    r"^(?:shard-(?P<shard>\d{5,})\.zarr|\.shard-(?P<index>\d{5,})\.zarr(?:\.[0-9a-f]+-[0-9a-f]+)?\.(?P<kind>partial|replaced))$"
+)
+LOCK_NAME = ".hoil-render.lock"
+PART_LOCK_PATTERN = re.compile(r"^\.hoil-render-part-(\d+)-of-(\d+)\.lock$")
+STOP_SECONDS = 5.0  # how long stopped workers get before they are killed
 PROGRESS_EVERY = 16  # frames between progress messages from a worker
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -121,6 +153,7 @@ class ShardTask:
     plan: render.ShardPlan
     path: Path
     generator: dict[str, Any]
+    replace: bool = False  # a shard of an earlier render is at ``path``: swap it out once this one is complete
 
 
 def generator_attr(config: render.RenderConfig, plan: render.ShardPlan, n_shards: int) -> dict[str, Any]:
@@ -143,11 +176,11 @@ def run_render(
 ) -> RenderSummary:
     """Render ``config`` into ``options.out``. Once every check has passed, ``on_start(n)`` gets the
     number of frames this run covers (this part's, kept shards included); ``on_progress(n)`` is called
-    as frames finish (kept shards count at once)."""
+    as frames finish (kept shards count at once). An :class:`Interrupted` raised inside (see
+    :func:`hoilgen.console.interruptible`) stops the workers and comes back saying how far the render got."""
     start = time.perf_counter()
     sensor = render.resolve_sensor(config)
     config = replace(config, backend=_resolve_backend(config.backend))
-    out = _prepare_out(options.out)
     source = open_source(config.dataset, root=config.root, body_model=config.body_model, seed=config.seed,
                          **dict(config.source_options))
     plans = render.plan_shards(source.sequences(), config.frames, config.shard_size)
@@ -156,28 +189,31 @@ def run_render(
     k, n = options.part
     mine = [p for p in plans if p.index % n == k - 1]
     generators = {p.index: generator_attr(config, p, len(plans)) for p in mine}
-
-    leftovers = _own_entries(out, k, n)
-    if leftovers and not (options.resume or options.overwrite):
-        raise UserError(
-            f"{out} already holds shards of a render ({leftovers[0].name}, ...); "
-            "pass --resume to continue it or --overwrite to replace it"
-        )
-    if options.overwrite:
-        for entry in leftovers:
-            if entry.is_dir():
-                shutil.rmtree(entry)
-            else:
-                entry.unlink()
-    kept = _keep_complete(out, mine, generators, leftovers) if options.resume else set()
-
-    todo = [p for p in mine if p.index not in kept]
-    tasks = [ShardTask(config, sensor.to_dict(), p, out / shard_name(p.index), generators[p.index]) for p in todo]
-    if on_start:
-        on_start(sum(p.n_frames for p in mine))
-    if on_progress:
-        on_progress(sum(p.n_frames for p in mine if p.index in kept))
-    stats = _run_tasks(tasks, options.workers, on_progress, source)
+    out = _prepare_out(options.out)
+    with _render_lock(out, k, n) as lock:
+        shards = _claim_leftovers(out, k, n, options)
+        kept = _keep_complete(out, mine, generators) if options.resume else set()
+        todo = [p for p in mine if p.index not in kept]
+        tasks = [ShardTask(config, sensor.to_dict(), p, out / shard_name(p.index), generators[p.index],
+                           replace=p.index in shards) for p in todo]
+        if on_start:
+            on_start(sum(p.n_frames for p in mine))
+        if on_progress:
+            on_progress(sum(p.n_frames for p in mine if p.index in kept))
+        finished: list[int] = []
+        try:
+            stats = _run_tasks(tasks, options.workers, on_progress, source, lock, finished)
+        except BaseException as exc:
+            _remove_partials(out, {p.index for p in todo})
+            if isinstance(exc, Interrupted):
+                complete = [t for i, t in enumerate(tasks) if i in finished or (not t.replace and t.path.exists())]
+                raise Interrupted(exc.signum, _interrupted_line(out, len(kept) + len(complete), len(mine),
+                                                                options.overwrite)) from None
+            raise
+        if options.overwrite:
+            wanted = {p.index for p in mine}
+            for index in sorted(set(shards) - wanted):
+                shutil.rmtree(shards[index])
 
     skipped: Counter = Counter()
     points = [s.points for s in stats]
@@ -202,6 +238,13 @@ def run_render(
         frames_planned=sum(p.n_frames for p in mine),
         rendered=sum(s.written + sum(s.skipped.values()) for s in stats),
     )
+
+
+def _interrupted_line(out: Path, done: int, total: int, overwrite: bool) -> str:
+    if overwrite:
+        return (f"interrupted: {done} of {total} shards replaced in {out}, the others still hold the old "
+                "render; rerun with --overwrite to finish")
+    return f"interrupted: {done} of {total} shards complete in {out}; rerun with --resume to continue"
 
 
 def _resolve_backend(backend: str) -> str:
@@ -230,32 +273,176 @@ def _prepare_out(out: Path) -> Path:
     return out
 
 
-def _own_entries(out: Path, k: int, n: int) -> list[Path]:
-    """Shards and partial shards in ``out`` that belong to part ``k/n`` (index = k-1 mod n)."""
+class _Locks:
+    """Open, ``flock``-ed lock files. Pickled into a spawned worker they are inherited (not reopened):
+    the lock lasts until the last process of the render has exited."""
+
+    def __init__(self, fds: list[int]) -> None:
+        self.fds = fds
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _inherit_locks, (tuple(reduction.DupFd(fd) for fd in self.fds),)
+
+    def close(self) -> None:
+        for fd in self.fds:
+            os.close(fd)
+        self.fds = []
+
+
+def _inherit_locks(handles: tuple[Any, ...]) -> _Locks:
+    return _Locks([h.detach() for h in handles])
+
+
+@contextlib.contextmanager
+def _render_lock(out: Path, k: int, n: int) -> Iterator[_Locks]:
+    """Hold ``out``'s render locks for the block (see the module docstring); one line if another render has them."""
+    locks = _Locks([])
+    busy = f"another render is writing into {out}"
+    try:
+        whole = n == 1
+        locks.fds.append(_lock_file(out / LOCK_NAME, fcntl.LOCK_EX if whole else fcntl.LOCK_SH,
+                                    f"{busy}; wait for it to end or choose another --out"))
+        if not whole:
+            locks.fds.append(_lock_file(out / f".hoil-render-part-{k}-of-{n}.lock", fcntl.LOCK_EX,
+                                        f"{busy} as --part {k}/{n}; wait for it to end or choose another --out"))
+            for entry in sorted(out.iterdir()):
+                match = PART_LOCK_PATTERN.match(entry.name)
+                if match and int(match.group(2)) != n and _locked(entry):
+                    raise UserError(f"{busy} as --part {match.group(1)}/{match.group(2)}: parts of a different N "
+                                    f"overlap --part {k}/{n}; use one N for every part of a render")
+        yield locks
+    finally:
+        locks.close()
+
+
+def _lock_file(path: Path, mode: int, busy: str) -> int:
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError as exc:
+        raise UserError(f"cannot open the lock file {path}: {exc.strerror or exc}") from None
+    try:
+        fcntl.flock(fd, mode | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise UserError(busy) from None
+    return fd
+
+
+def _locked(path: Path) -> bool:
+    """Whether some process holds ``path`` exclusively (the probe takes no lock that blocks a reader)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def _own_entries(out: Path, k: int, n: int) -> list[tuple[Path, int, str]]:
+    """``(path, index, kind)`` of the shards (``kind`` "shard") and partial or moved-aside shards
+    ("partial", "replaced") in ``out`` that belong to part ``k/n`` (index = k-1 mod n)."""
     found = []
     for entry in sorted(out.iterdir()):
         match = SHARD_PATTERN.match(entry.name)
-        if match and int(match.group(1)) % n == k - 1:
-            found.append(entry)
+        if match:
+            index = int(match.group("shard") or match.group("index"))
+            if index % n == k - 1:
+                found.append((entry, index, match.group("kind") or "shard"))
     return found
 
 
-def _keep_complete(
-    out: Path, mine: list[render.ShardPlan], generators: dict[int, dict[str, Any]], leftovers: list[Path]
-) -> set[int]:
-    """Indices of complete shards to keep; this part's partial leftovers are removed (other parts'
-    may be in progress on other machines). A complete shard of other settings is an error (mixing
-    renders would corrupt the dataset), an invalid one is redone."""
+def _claim_leftovers(out: Path, k: int, n: int, options: RunOptions) -> dict[int, Path]:
+    """Check what this part finds in ``out`` and tidy it for ``--resume`` / ``--overwrite``: a shard moved
+    aside by a swap that was cut short goes back in place, dead renders' partials go. Returns this part's
+    shards by index. Refuses (before touching anything) what hoilgen did not write."""
+    leftovers = _own_entries(out, k, n)
+    for path, _, kind in leftovers:
+        problem = _not_ours(path, partial=kind == "partial")
+        if problem:
+            raise UserError(f"{problem}; hoilgen deletes only what it wrote: move it out of {out} or use another --out")
+    if leftovers and not (options.resume or options.overwrite):
+        raise UserError(
+            f"{out} already holds shards of a render ({leftovers[0][0].name}, ...); "
+            "pass --resume to continue it or --overwrite to replace it"
+        )
+    for path, index, kind in leftovers:
+        final = out / shard_name(index)
+        if kind == "replaced" and not os.path.lexists(final):
+            os.rename(path, final)
+        elif kind != "shard":
+            shutil.rmtree(path)
+    return {index: path for path, index, kind in _own_entries(out, k, n) if kind == "shard"}
+
+
+def _not_ours(path: Path, partial: bool) -> str | None:
+    """Why ``path`` is not a shard hoilgen wrote (or, ``partial``, one it was writing); ``None`` if it is.
+    Nothing is followed: any symbolic link inside, any name a shard does not hold, disqualifies."""
+    if path.is_symlink():
+        return f"{path} is a symbolic link, not a hoil shard"
+    if not path.is_dir():
+        return f"{path} is not a hoil shard (not a folder)"
+    try:
+        top = path / "zarr.json"
+        if top.is_file() and not top.is_symlink():
+            try:
+                attrs = json.loads(top.read_bytes()).get("attributes", {})
+            except (ValueError, AttributeError):
+                return f"{path} is not a hoil shard (its zarr.json is not a Zarr group's)"
+            if not isinstance(attrs, dict) or attrs.get("format") != FORMAT:
+                return f"{path} is not a hoil shard (its zarr.json does not say format {FORMAT!r})"
+        elif not partial:
+            return f"{path} is not a hoil shard (no zarr.json)"
+        for dirpath, dirnames, filenames in os.walk(path, onerror=_raise):
+            parts = Path(dirpath).relative_to(path).parts
+            for name in dirnames + filenames:
+                entry = Path(dirpath, name)
+                if entry.is_symlink():
+                    return f"{path} is not a hoil shard: {entry.relative_to(path)} is a symbolic link"
+                if not (entry.is_dir() or entry.is_file()) or not _shard_holds(parts + (name,), entry.is_dir()):
+                    return f"{path} is not a hoil shard: it holds {entry.relative_to(path)}"
+    except OSError as exc:
+        return f"{path} cannot be checked: {exc.strerror or exc}"
+    return None
+
+
+def _raise(exc: OSError) -> None:
+    raise exc
+
+
+def _shard_holds(parts: tuple[str, ...], is_dir: bool) -> bool:
+    """Whether a shard holds an entry at ``parts`` (relative to the shard): ``zarr.json`` files, the
+    ``points`` / ``frames`` groups, their schema arrays and each array's ``c/`` tree of chunk indices."""
+    if parts[-1] == "zarr.json":
+        return not is_dir and len(parts) <= 3
+    if len(parts) == 1:
+        return is_dir and any(spec.group == parts[0] for spec in SCHEMA)
+    if len(parts) == 2:
+        return is_dir and f"{parts[0]}/{parts[1]}" in {spec.name for spec in SCHEMA}
+    if len(parts) == 3:
+        return is_dir and parts[2] == "c"
+    return parts[-1].isdigit() and parts[-1].isascii()
+
+
+def _remove_partials(out: Path, indices: set[int]) -> None:
+    """Remove the partials of ``indices`` (this render holds their lock, so their writers are gone)."""
+    for path, index, kind in _own_entries(out, 1, 1):
+        if kind == "partial" and index in indices and _not_ours(path, partial=True) is None:
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _keep_complete(out: Path, mine: list[render.ShardPlan], generators: dict[int, dict[str, Any]]) -> set[int]:
+    """Indices of complete shards to keep. A complete shard of other settings is an error (mixing renders
+    would corrupt the dataset); an invalid one, or one of another frame range, is redone (and replaced
+    only once its successor is complete)."""
     kept = set()
-    for entry in leftovers:
-        if SHARD_PATTERN.match(entry.name).group(2):
-            shutil.rmtree(entry, ignore_errors=True)
     for plan in mine:
         path = out / shard_name(plan.index)
-        if not path.exists():
-            continue
-        if validate_shard(path):
-            shutil.rmtree(path)
+        if not path.exists() or validate_shard(path):
             continue
         stored = open_shard(path).attrs.get("generator", {})
         want = generators[plan.index]
@@ -266,8 +453,6 @@ def _keep_complete(
             )
         if stored.get("shard") == want["shard"]:
             kept.add(plan.index)
-        else:
-            shutil.rmtree(path)  # same settings, other --frames: this shard's frame range changed
     return kept
 
 
@@ -280,28 +465,42 @@ def _settings(generator: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_tasks(
-    tasks: list[ShardTask], workers: int, on_progress: Callable[[int], None] | None, source: Source
+    tasks: list[ShardTask],
+    workers: int,
+    on_progress: Callable[[int], None] | None,
+    source: Source,
+    locks: _Locks,
+    finished: list[int],
 ) -> list[render.ShardStats]:
     """Render every task: in this process (with its already open ``source``) for one worker, else in
-    ``spawn``-ed worker processes that take shards from a queue (a slow shard holds up no other)."""
+    ``spawn``-ed worker processes that take shards from a queue (a slow shard holds up no other) and
+    inherit ``locks``. The position of each task done is appended to ``finished``. However this ends
+    (error, signal), no worker is left running."""
     if not tasks:
         return []
     if workers == 1 or len(tasks) == 1:
         renderer = Renderer(tasks[0].config, source)
-        return [renderer(task, on_progress) for task in tasks]
+        stats = []
+        for task in tasks:
+            stats.append(renderer(task, on_progress))
+            finished.append(len(stats) - 1)
+        return stats
     context = multiprocessing.get_context("spawn")
     todo, done = context.Queue(), context.Queue()
+    todo.cancel_join_thread()  # never wait at exit to hand tasks to workers that are gone
     for item in enumerate(tasks):
         todo.put(item)
     n = min(workers, len(tasks))
     for _ in range(n):
         todo.put(None)
-    with _single_threaded_children():
-        processes = [context.Process(target=_worker_loop, args=(todo, done), daemon=True) for _ in range(n)]
-        for process in processes:
-            process.start()
+    processes: list[Any] = []
     results: dict[int, render.ShardStats] = {}
     try:
+        with _child_environment():
+            for _ in range(n):
+                process = context.Process(target=_worker_loop, args=(todo, done, os.getpid(), locks), daemon=True)
+                process.start()
+                processes.append(process)
         while len(results) < len(tasks):
             try:
                 kind, payload = done.get(timeout=1.0)
@@ -317,20 +516,40 @@ def _run_tasks(
             elif kind == "done":
                 index, stats = payload
                 results[index] = stats
+                finished.append(index)
             elif kind == "error":
                 raise payload
         for process in processes:
             process.join()
     finally:
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
-                process.join()
+        _stop(processes)
+        todo.close()
+        done.close()
     return [results[i] for i in range(len(tasks))]
 
 
-def _worker_loop(todo: Any, done: Any) -> None:
-    """A worker process: render shards from ``todo`` until the sentinel, report to ``done``."""
+def _stop(processes: list[Any]) -> None:
+    """Terminate (SIGTERM) the processes still alive; kill those that have not exited after :data:`STOP_SECONDS`."""
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + STOP_SECONDS
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+
+def _worker_loop(todo: Any, done: Any, parent: int, locks: _Locks) -> None:
+    """A worker process: render shards from ``todo`` until the sentinel, report to ``done``. It ignores
+    SIGINT (the parent stops its workers); SIGTERM, or its parent's death, make it drop its partial shard
+    and exit. ``locks`` (inherited) keep the output folder locked while it runs."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_now)
+    # Locks made here (numcodecs' Blosc mutex) are then unnamed: a killed worker leaves no semaphore behind.
+    multiprocessing.set_start_method("fork", force=True)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     progress = _Batched(lambda n: done.put(("progress", n)))
     renderer: Renderer | None = None
     while (item := todo.get()) is not None:
@@ -346,15 +565,34 @@ def _worker_loop(todo: Any, done: Any) -> None:
         done.put(("done", (index, stats)))
 
 
+def _exit_now(signum: int, frame: Any) -> None:
+    raise SystemExit(128 + signum)
+
+
+def _watch_parent(parent: int, every: float = 0.25) -> None:
+    """Stop this process as soon as ``parent`` is no longer its parent (it died: the orphan was re-parented):
+    SIGTERM to itself, then, should that not end it within :data:`STOP_SECONDS`, an immediate exit."""
+    while os.getppid() == parent:
+        time.sleep(every)
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(STOP_SECONDS)
+    os._exit(128 + signal.SIGTERM)
+
+
 @contextlib.contextmanager
-def _single_threaded_children() -> Iterator[None]:
-    """Spawned workers start with one BLAS/OpenMP thread each (N workers on N cores, no oversubscription);
-    the parent's environment is restored afterwards."""
+def _child_environment() -> Iterator[None]:
+    """Spawned workers start with one BLAS/OpenMP thread each (N workers on N cores, no oversubscription)
+    and with SIGINT ignored from their first instruction (a Ctrl-C during start-up prints no traceback);
+    the parent's environment and SIGINT handler are restored afterwards."""
     saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
     os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+    main = threading.current_thread() is threading.main_thread()
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         yield
     finally:
+        if main:
+            signal.signal(signal.SIGINT, handler)
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -395,5 +633,12 @@ class Renderer:
             raise ValueError("this Renderer belongs to another configuration")
         sensor = render.sensors.Sensor.from_dict(task.sensor)
         tick = (lambda: on_progress(1)) if on_progress else None
-        return render.render_shard(self.source, task.plan, self.config, sensor, task.path, task.generator, tick,
-                                   models=self.models)
+        try:
+            return render.render_shard(self.source, task.plan, self.config, sensor, task.path, task.generator,
+                                       tick, models=self.models, overwrite=task.replace)
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                raise UserError(f"disk full writing {task.path}") from None
+            if isinstance(exc, FileExistsError):
+                raise UserError(str(exc)) from None
+            raise

@@ -163,7 +163,8 @@ def test_sigkill_then_resume_equals_an_uninterrupted_render(tmp_path, capsys):
     clean = tmp_path / "clean"
     assert _run([*args, "--out", clean], capsys)[0] == 0
     names = sorted(p.name for p in clean.glob("shard-*.zarr"))
-    assert len(names) == 10 and names == sorted(p.name for p in killed.iterdir())  # no partial leftovers
+    left = sorted(p.name for p in killed.iterdir() if p.name != ".hoil-render.lock")
+    assert len(names) == 10 and names == left  # no partial leftovers
     for name in names:
         a, b = open_shard(killed / name), open_shard(clean / name)
         x, y = a.frames(0, a.n_frames), b.frames(0, b.n_frames)
