@@ -78,11 +78,12 @@ def interruptible() -> Iterator[None]:
         yield
         return
     saved = {s: signal.getsignal(s) for s in _STOP_SIGNALS}
+    received: list[int] = []
 
     def stop(signum: int, frame: Any) -> None:
-        for s in _STOP_SIGNALS:
-            signal.signal(s, signal.SIG_IGN)
-        raise Interrupted(signum)
+        if not received:
+            received.append(signum)
+            raise Interrupted(signum)
 
     for s in _STOP_SIGNALS:
         signal.signal(s, stop)

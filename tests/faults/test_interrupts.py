@@ -12,7 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hoilgen.shards import open_shard
+from hoilgen import shards
+from hoilgen.cli import main
+from hoilgen.errors import Interrupted
+from hoilgen.shards import open_shard, validate_shard
 from tests.faults.test_output_folder import visible
 
 REPO = Path(__file__).resolve().parents[2]
@@ -20,7 +23,6 @@ CODE = "import sys; from hoilgen.cli import main; main(sys.argv[1:])"
 ARGS = ["render", "--dataset", "behave", "--frames", "24", "--shard-size", "1", "--range-min", "5",
         "--range-max", "8"]
 
-pytestmark = pytest.mark.slow
 
 
 def _start(out: Path, *extra: str) -> subprocess.Popen:
@@ -95,6 +97,7 @@ def _assert_resume_equals_clean(out: Path, tmp_path: Path) -> None:
         assert a.attrs == b.attrs
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_every_worker_with_one_line(tmp_path, sig, status):
     out = tmp_path / "run"
@@ -109,6 +112,7 @@ def test_a_signal_stops_every_worker_with_one_line(tmp_path, sig, status):
     _assert_resume_equals_clean(out, tmp_path)
 
 
+@pytest.mark.slow
 def test_ctrl_c_with_one_worker_prints_the_line(tmp_path):
     out = tmp_path / "run"
     proc = _start(out)
@@ -120,6 +124,7 @@ def test_ctrl_c_with_one_worker_prints_the_line(tmp_path):
     assert not [p for p in out.iterdir() if p.name.startswith(".shard")]
 
 
+@pytest.mark.slow
 def test_workers_of_a_killed_parent_stop(tmp_path):
     out = tmp_path / "run"
     proc = _start(out, "--workers", "2")
@@ -132,3 +137,24 @@ def test_workers_of_a_killed_parent_stop(tmp_path):
         time.sleep(0.05)
     assert not [c for c in children if _alive(c)], "workers outlived their parent"
     _assert_resume_equals_clean(out, tmp_path)
+
+
+def test_a_signal_inside_a_shard_drops_its_partial_and_ends_in_one_line(tmp_path, capsys, monkeypatch):
+    """In-process: the signal (as :func:`hoilgen.console.interruptible` raises it) lands while shard 1 is written."""
+    real = shards.ShardWriter.add
+
+    def add(self, record):
+        if self.path.name == "shard-00001.zarr":
+            raise Interrupted(signal.SIGTERM)
+        real(self, record)
+
+    monkeypatch.setattr(shards.ShardWriter, "add", add)
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["render", "--dataset", "behave", "--frames", "4", "--shard-size", "2", "--range-min", "5",
+              "--range-max", "8", "--out", str(out)])
+    stderr = visible(capsys.readouterr().err)
+    assert exit_info.value.code == 143
+    assert stderr == f"hoilgen: interrupted: 1 of 2 shards complete in {out}; rerun with --resume to continue\n"
+    assert sorted(p.name for p in out.iterdir()) == [".hoil-render.lock", "shard-00000.zarr"]
+    assert validate_shard(out / "shard-00000.zarr") == []

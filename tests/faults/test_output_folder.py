@@ -255,3 +255,39 @@ def test_a_rejected_command_leaves_no_trace_in_out(tmp_path, capsys, extra):
     code, _, stderr = _run(_args(out, *extra), capsys)
     _one_error_line(code, stderr)
     assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.slow
+def test_the_losing_render_of_a_race_ends_in_one_line(tmp_path):
+    """Two real renders into one folder: while the first is at work (frozen with SIGSTOP, so the race cannot
+    end by itself), a second one, and a part render beside it, stop at once with one line naming the folder;
+    the first then finishes untouched."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = "import sys; from hoilgen.cli import main; main(sys.argv[1:])"
+    out = tmp_path / "run"
+    args = [sys.executable, "-c", code, "render", "--dataset", "behave", "--frames", "8", "--shard-size", "1",
+            "--out", str(out), "--range-min", "5", "--range-max", "8", "--workers", "2"]
+    repo = Path(__file__).resolve().parents[2]
+    first = subprocess.Popen(args, cwd=repo, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not list(out.glob(".shard-*.partial")) and not list(out.glob("shard-*.zarr")):
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        os.killpg(first.pid, signal.SIGSTOP)
+        for extra in (["--resume"], ["--overwrite"], ["--part", "1/2", "--resume"]):
+            second = subprocess.run(args + extra, cwd=repo, capture_output=True, text=True, timeout=120)
+            _one_error_line(second.returncode, second.stderr, "another render", str(out))
+        os.killpg(first.pid, signal.SIGCONT)
+        assert first.wait(timeout=300) == 0
+    finally:
+        if first.poll() is None:
+            os.killpg(first.pid, signal.SIGKILL)
+            first.wait()
+    assert sorted(p.name for p in out.glob("shard-*")) == [f"shard-{i:05d}.zarr" for i in range(8)]
+    assert all(validate_shard(p) == [] for p in out.glob("shard-*"))
