@@ -261,8 +261,12 @@ class ShardWriter:
         self._buffered_points = 0
         self._frame_buffer: dict[str, list[Any]] = {k: [] for k in FRAME_KEYS + ("offsets",)}
         self._closed = False
-        self._group = zarr.open_group(self._tmp, mode="w", zarr_format=3, attributes={"format": FORMAT})
-        self._arrays = self._create_arrays()
+        try:
+            self._group = zarr.open_group(self._tmp, mode="w", zarr_format=3, attributes={"format": FORMAT})
+            self._arrays = self._create_arrays()
+        except BaseException:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise
 
     def _point_keys(self) -> tuple[str, ...]:
         return tuple(k for k in POINT_KEYS if k != "intensity" or self._intensity)

@@ -381,22 +381,16 @@ def _claim_leftovers(out: Path, k: int, n: int, options: RunOptions) -> dict[int
 
 def _not_ours(path: Path, partial: bool) -> str | None:
     """Why ``path`` is not a shard hoilgen wrote (or, ``partial``, one it was writing); ``None`` if it is.
-    Nothing is followed: any symbolic link inside, any name a shard does not hold, disqualifies."""
+    Nothing is followed: any symbolic link inside, any name a shard does not hold, disqualifies. A partial
+    may have been cut off anywhere, so its ``zarr.json`` may be missing or incomplete, but never foreign."""
     if path.is_symlink():
         return f"{path} is a symbolic link, not a hoil shard"
     if not path.is_dir():
         return f"{path} is not a hoil shard (not a folder)"
     try:
-        top = path / "zarr.json"
-        if top.is_file() and not top.is_symlink():
-            try:
-                attrs = json.loads(top.read_bytes()).get("attributes", {})
-            except (ValueError, AttributeError):
-                return f"{path} is not a hoil shard (its zarr.json is not a Zarr group's)"
-            if not isinstance(attrs, dict) or attrs.get("format") != FORMAT:
-                return f"{path} is not a hoil shard (its zarr.json does not say format {FORMAT!r})"
-        elif not partial:
-            return f"{path} is not a hoil shard (no zarr.json)"
+        found = _format_of(path / "zarr.json")
+        if found != FORMAT and not (partial and found is None):
+            return f"{path} is not a hoil shard (its zarr.json does not say format {FORMAT!r})"
         for dirpath, dirnames, filenames in os.walk(path, onerror=_raise):
             parts = Path(dirpath).relative_to(path).parts
             for name in dirnames + filenames:
@@ -408,6 +402,20 @@ def _not_ours(path: Path, partial: bool) -> str | None:
     except OSError as exc:
         return f"{path} cannot be checked: {exc.strerror or exc}"
     return None
+
+
+def _format_of(path: Path) -> str | None:
+    """The ``format`` attribute a group's ``zarr.json`` states; ``None`` if it is missing or says none,
+    ``""`` if it is not a Zarr group's (or is a link)."""
+    if not os.path.lexists(path):
+        return None
+    if path.is_symlink() or not path.is_file():
+        return ""
+    try:
+        attrs = json.loads(path.read_bytes()).get("attributes", {})
+    except (ValueError, AttributeError):
+        return None
+    return attrs.get("format") if isinstance(attrs, dict) else ""
 
 
 def _raise(exc: OSError) -> None:

@@ -81,7 +81,7 @@ def test_bad_flags_end_in_one_line_and_exit_2(tmp_path, capsys, extra, message):
     assert code == 2
     assert stderr.startswith("hoilgen: error:") and stderr.strip().count("\n") == 0
     assert message in stderr
-    assert not list((tmp_path / "out").glob("shard-*")) if (tmp_path / "out").exists() else True
+    assert not (tmp_path / "out").exists()  # every check comes before --out is created
 
 
 def test_uniform_sensor_flags_reach_the_shard(tmp_path, capsys):

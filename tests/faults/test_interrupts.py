@@ -76,8 +76,8 @@ def _stopped(proc: subprocess.Popen, sig: int, children: set[int], to_group: boo
 
 
 def _assert_resume_equals_clean(out: Path, tmp_path: Path) -> None:
-    assert {p.name for p in out.iterdir() if not p.name.startswith(".hoil-render")} <= {
-        p.name for p in out.iterdir() if p.name.startswith("shard-") or p.name.endswith(".partial")}
+    leftovers = [p.name for p in out.iterdir() if not p.name.startswith(".hoil-render")]
+    assert all(name.startswith("shard-") or name.endswith(".partial") for name in leftovers), leftovers
     resumed = subprocess.run([sys.executable, "-c", CODE, *ARGS, "--out", str(out), "--resume", "--workers", "2"],
                              cwd=REPO, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr

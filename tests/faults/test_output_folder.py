@@ -139,6 +139,26 @@ def test_a_symlink_inside_a_shard_is_never_followed(tmp_path, capsys, rendered, 
     assert _snapshot(out) == before and _snapshot(precious) == target
 
 
+@pytest.mark.parametrize("name, words", [
+    ("shard-00000.zarr", ["shard-00000.zarr", "not a folder"]),  # a user's file
+    (".shard-00000.zarr.partial", [".shard-00000.zarr.partial", "symbolic link"]),
+    (".hoil-render.lock", ["lock file", ".hoil-render.lock"]),
+])
+def test_odd_entries_in_out_are_refused_untouched(tmp_path, capsys, name, words):
+    out = tmp_path / "run"
+    out.mkdir()
+    precious = tmp_path / "precious.txt"
+    precious.write_text("user bytes")
+    if name.startswith("shard-"):
+        (out / name).write_text("user bytes")
+    else:
+        (out / name).symlink_to(precious)
+    code, _, stderr = _run(_args(out, "--resume"), capsys)
+    _one_error_line(code, stderr, *words)
+    assert precious.read_text() == "user bytes" and (out / name).read_text() == "user bytes"
+    assert not list(out.glob("shard-0000[1-9].zarr"))
+
+
 def test_a_partial_holding_a_users_file_is_not_hoils(tmp_path, capsys, rendered):
     out = _copy(rendered, tmp_path / "run")
     partial = out / ".shard-00001.zarr.partial"
