@@ -354,24 +354,20 @@ class ShardWriter:
 
     def close(self) -> Path:
         """Write what is buffered and the final attributes, then move the shard into place. A shard already
-        at ``path`` (``overwrite=True``) is renamed aside, the new one renamed in, the old one deleted; if
-        anything fails before, the partial is removed and the old shard stays."""
+        at ``path`` (``overwrite=True``) is renamed aside, the new one renamed in, the old one deleted. Used
+        as a context manager, a failure before that removes the partial and leaves the old shard as it was."""
         if self._closed:
             return self.path
-        try:
-            self._flush_points(final=True)
-            self._flush_frames()
-            attrs = dict(self._attrs)
-            attrs["n_frames"] = self._frames_written
-            attrs["n_points"] = self._points_written
-            attrs["sequences"] = list(self._sequences)
-            attrs["skipped"] = dict(sorted(self._skipped.items()))
-            self._group.attrs.put(attrs)
-            if os.path.lexists(self.path) and not self._overwrite:
-                raise FileExistsError(f"{self.path} appeared while this shard was written; it was left as it is")
-        except BaseException:
-            self.abort()
-            raise
+        self._flush_points(final=True)
+        self._flush_frames()
+        attrs = dict(self._attrs)
+        attrs["n_frames"] = self._frames_written
+        attrs["n_points"] = self._points_written
+        attrs["sequences"] = list(self._sequences)
+        attrs["skipped"] = dict(sorted(self._skipped.items()))
+        self._group.attrs.put(attrs)
+        if os.path.lexists(self.path) and not self._overwrite:
+            raise FileExistsError(f"{self.path} appeared while this shard was written; it was left as it is")
         self._closed = True
         if os.path.lexists(self.path):
             os.replace(self.path, self._old)
@@ -391,10 +387,14 @@ class ShardWriter:
         return self
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None:
-            self.close()
-        else:
+        if exc_type is not None:
             self.abort()
+            return
+        try:
+            self.close()
+        except BaseException:
+            self.abort()
+            raise
 
 
 # ----------------------------------------------------------------------------------------------- reader

@@ -60,7 +60,8 @@ from hoilgen.sources.base import Source
 from hoilgen.sources.registry import open_source
 
 SHARD_PATTERN = re.compile(
-    r"^(?:shard-(?P<shard>\d{5,})\.zarr|\.shard-(?P<index>\d{5,})\.zarr(?:\.[0-9a-f]+-[0-9a-f]+)?\.(?P<kind>partial|replaced))$"
+    r"^(?:shard-(?P<shard>\d{5,})\.zarr"  # a shard, or one being written / moved aside (``.PID-TOKEN`` optional)
+    r"|\.shard-(?P<index>\d{5,})\.zarr(?:\.[0-9a-f]+-[0-9a-f]+)?\.(?P<kind>partial|replaced))$"
 )
 LOCK_NAME = ".hoil-render.lock"
 PART_LOCK_PATTERN = re.compile(r"^\.hoil-render-part-(\d+)-of-(\d+)\.lock$")

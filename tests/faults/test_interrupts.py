@@ -26,8 +26,9 @@ ARGS = ["render", "--dataset", "behave", "--frames", "24", "--shard-size", "1", 
 
 
 def _start(out: Path, *extra: str) -> subprocess.Popen:
+    """The render in a new session (as a shell job); stderr as bytes, so tqdm's ``\r`` stays a ``\r``."""
     return subprocess.Popen([sys.executable, "-c", CODE, *ARGS, "--out", str(out), *extra], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # bytes: keep tqdm's \r
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
 
 
 def _children(pid: int) -> set[int]:
