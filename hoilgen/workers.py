@@ -600,7 +600,7 @@ def _child_environment() -> Iterator[None]:
     try:
         yield
     finally:
-        if main:
+        if main and handler is not None:  # None: a handler not installed from Python, nothing to restore
             signal.signal(signal.SIGINT, handler)
         for k, v in saved.items():
             if v is None:
