@@ -9,8 +9,9 @@ Every array is described in the group's ``schema`` attribute (meaning, units, fr
 shard with plain ``zarr`` and understand it from the attributes alone.
 
 :class:`ShardWriter` buffers frames and writes whole chunks (per-frame appends are slow), under a
-temporary name in the same folder, renamed into place only when complete: a crash never leaves a partial
-shard under the final name. Identical input gives byte-identical files (no clocks, no random names).
+temporary name in the same folder (``.NAME.PID-TOKEN.partial``, unique per writer), renamed into place only
+when complete: a crash never leaves a partial shard under the final name, and a replaced shard is swapped out
+only then. Identical input gives byte-identical files (no clocks; only the temporary name is random).
 
 This module stays light (numpy and zarr only): ``hoil_model`` imports it.
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+import secrets
 import shutil
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -252,9 +254,10 @@ class ShardWriter:
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise FileExistsError(f"{self.path} exists; pass overwrite=True to replace it")
-        self._tmp = self.path.with_name(f".{self.path.name}.partial")
-        if self._tmp.exists():
-            shutil.rmtree(self._tmp)
+        token = f"{os.getpid()}-{secrets.token_hex(4)}"  # two writers of one path never share a name
+        self._tmp = self.path.with_name(f".{self.path.name}.{token}.partial")
+        self._old = self.path.with_name(f".{self.path.name}.{token}.replaced")
+        self._overwrite = bool(overwrite)
         self._attrs = {
             "format": FORMAT,
             "version": VERSION,
@@ -288,8 +291,12 @@ class ShardWriter:
         self._buffered_points = 0
         self._frame_buffer: dict[str, list[Any]] = {k: [] for k in FRAME_KEYS + ("offsets",)}
         self._closed = False
-        self._group = zarr.open_group(self._tmp, mode="w", zarr_format=3)
-        self._arrays = self._create_arrays()
+        try:
+            self._group = zarr.open_group(self._tmp, mode="w", zarr_format=3, attributes={"format": FORMAT})
+            self._arrays = self._create_arrays()
+        except BaseException:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise
 
     def _point_keys(self) -> tuple[str, ...]:
         return tuple(k for k in POINT_KEYS if k != "intensity" or self._intensity)
@@ -377,7 +384,9 @@ class ShardWriter:
         self._frames_written += m
 
     def close(self) -> Path:
-        """Write what is buffered and the final attributes, then move the shard into place."""
+        """Write what is buffered and the final attributes, then move the shard into place. A shard already
+        at ``path`` (``overwrite=True``) is renamed aside, the new one renamed in, the old one deleted. Used
+        as a context manager, a failure before that removes the partial and leaves the old shard as it was."""
         if self._closed:
             return self.path
         self._flush_points(final=True)
@@ -388,14 +397,13 @@ class ShardWriter:
         attrs["sequences"] = list(self._sequences)
         attrs["skipped"] = dict(sorted(self._skipped.items()))
         self._group.attrs.put(attrs)
+        if os.path.lexists(self.path) and not self._overwrite:
+            raise FileExistsError(f"{self.path} appeared while this shard was written; it was left as it is")
         self._closed = True
-        if self.path.exists():
-            old = self.path.with_name(f".{self.path.name}.replaced")
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(self.path, old)
+        if os.path.lexists(self.path):
+            os.replace(self.path, self._old)
             os.replace(self._tmp, self.path)
-            shutil.rmtree(old)
+            shutil.rmtree(self._old)
         else:
             os.replace(self._tmp, self.path)
         return self.path
@@ -410,10 +418,14 @@ class ShardWriter:
         return self
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None:
-            self.close()
-        else:
+        if exc_type is not None:
             self.abort()
+            return
+        try:
+            self.close()
+        except BaseException:
+            self.abort()
+            raise
 
 
 # ----------------------------------------------------------------------------------------------- reader

@@ -81,7 +81,7 @@ def test_bad_flags_end_in_one_line_and_exit_2(tmp_path, capsys, extra, message):
     assert code == 2
     assert stderr.startswith("hoilgen: error:") and stderr.strip().count("\n") == 0
     assert message in stderr
-    assert not list((tmp_path / "out").glob("shard-*")) if (tmp_path / "out").exists() else True
+    assert not (tmp_path / "out").exists()  # every check comes before --out is created
 
 
 def test_uniform_sensor_flags_reach_the_shard(tmp_path, capsys):
@@ -163,7 +163,8 @@ def test_sigkill_then_resume_equals_an_uninterrupted_render(tmp_path, capsys):
     clean = tmp_path / "clean"
     assert _run([*args, "--out", clean], capsys)[0] == 0
     names = sorted(p.name for p in clean.glob("shard-*.zarr"))
-    assert len(names) == 10 and names == sorted(p.name for p in killed.iterdir())  # no partial leftovers
+    left = sorted(p.name for p in killed.iterdir() if p.name != ".hoil-render.lock")
+    assert len(names) == 10 and names == left  # no partial leftovers
     for name in names:
         a, b = open_shard(killed / name), open_shard(clean / name)
         x, y = a.frames(0, a.n_frames), b.frames(0, b.n_frames)
