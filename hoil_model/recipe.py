@@ -2,17 +2,25 @@
 
 A recipe has the sections ``[model]`` (with ``[model.backbone]``, ``[model.cppool]``,
 ``[model.heads]``: :class:`hoil_model.model.ModelConfig`), ``[data]``
-(:class:`hoil_model.data.DataConfig`) and ``[loss]`` (:class:`hoil_model.losses.LossConfig`).
-Omitted sections and keys take the dataclass defaults. Unknown sections or keys, values of the
-wrong type and invalid values raise :class:`hoilgen.errors.UserError` naming the file and key.
+(:class:`hoil_model.data.DataConfig`), ``[loss]`` (:class:`hoil_model.losses.LossConfig`) and
+``[train]`` (:class:`hoil_model.optim.TrainConfig`). Omitted sections and keys take the dataclass
+defaults. Unknown sections or keys, values of the wrong type and invalid values raise
+:class:`hoilgen.errors.UserError` naming the file and key.
+
+A recipe *file* must have a ``[model]`` section: an empty or model-less file would otherwise build
+the paper-size network silently. ``overrides`` (``section.key=value``, the value read as TOML)
+are put into the table before it is checked, so they get the recipe's own checks.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 import tomllib
 import types
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +28,7 @@ from typing import Any
 from hoil_model.data import DataConfig
 from hoil_model.losses import LossConfig
 from hoil_model.model import ModelConfig
+from hoil_model.optim import TrainConfig
 from hoilgen.errors import UserError
 
 FEATURE_CHANNELS = {"coord": 3, "intensity": 1}  # channels each ``data.features`` entry adds to ``feat``
@@ -27,11 +36,12 @@ FEATURE_CHANNELS = {"coord": 3, "intensity": 1}  # channels each ``data.features
 
 @dataclass(frozen=True)
 class Recipe:
-    """A whole run configuration: model, data and loss sections."""
+    """A whole run configuration: model, data, loss and train sections."""
 
     model: ModelConfig = field(default_factory=ModelConfig)
     data: DataConfig = field(default_factory=DataConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
     @property
     def in_channels(self) -> int:
@@ -39,24 +49,108 @@ class Recipe:
         return sum(FEATURE_CHANNELS[f] for f in self.data.features)
 
 
-def load_recipe(path: str | Path) -> Recipe:
-    """Read and validate a recipe file."""
+def load_recipe(path: str | Path, overrides: Sequence[str] = ()) -> Recipe:
+    """Read and validate a recipe file, with ``section.key=value`` overrides applied first."""
     path = Path(path)
+    table = read_table(path)
+    if "model" not in table:
+        found = ", ".join(f"[{k}]" for k in table) or "nothing"
+        raise UserError(f"{path}: a recipe must have a [model] section (found {found}); see recipes/pretrain_cpu.toml")
+    try:
+        for item in overrides:
+            apply_override(table, item)
+        return parse_recipe(table)
+    except UserError as exc:
+        raise UserError(f"{path}: {exc}") from None
+
+
+def read_table(path: Path) -> dict[str, Any]:
+    """The TOML table of a recipe file; ``UserError`` naming the file when it cannot be read as TOML."""
     try:
         with path.open("rb") as f:
-            table = tomllib.load(f)
+            return tomllib.load(f)
     except FileNotFoundError:
         raise UserError(f"recipe not found: {path}") from None
     except IsADirectoryError:
         raise UserError(f"recipe is a directory, not a file: {path}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a TOML text file (not UTF-8 at byte {exc.start})") from None
     except OSError as exc:
         raise UserError(f"cannot read recipe {path}: {exc.strerror}") from None
+
+
+def apply_override(table: dict[str, Any], item: str) -> None:
+    """Put ``section.key=value`` into ``table``; the value is read as TOML (a bare word is a string)."""
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise UserError(f"--set {item!r}: expected section.key=value")
     try:
-        return parse_recipe(table)
-    except UserError as exc:
-        raise UserError(f"{path}: {exc}") from None
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    *sections, name = key.split(".")
+    node = table
+    for i, section in enumerate(sections):
+        node = node.setdefault(section, {})
+        if not isinstance(node, dict):
+            raise UserError(f"--set {key}: {'.'.join(sections[:i + 1])} is a value, not a section")
+    node[name] = value
+
+
+def recipe_table(recipe: Recipe) -> dict[str, Any]:
+    """The recipe as a plain TOML-like table (lists, strings, numbers) that ``parse_recipe`` reads back."""
+    return _plain(recipe)
+
+
+def dump_toml(table: dict[str, Any]) -> str:
+    """TOML text of a plain table (what :func:`recipe_table` gives): scalars first, then sub-tables."""
+    lines: list[str] = []
+
+    def emit(node: dict[str, Any], prefix: str) -> None:
+        scalars = {k: v for k, v in node.items() if not isinstance(v, dict)}
+        if scalars and prefix:
+            lines.extend(["", f"[{prefix}]"])
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
+        for k, v in node.items():
+            if isinstance(v, dict):
+                emit(v, _join(prefix, k))
+
+    emit(table, "")
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {type(value).__name__}")
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        out = {}
+        for f in dataclasses.fields(value):
+            item = getattr(value, f.name)
+            if f.init and item is not None:
+                out[f.name] = _plain(item)
+        return out
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, Path):
+        return str(value)
+    return value
 
 
 def parse_recipe(table: dict[str, Any]) -> Recipe:
