@@ -237,7 +237,8 @@ class ShardDataset(Dataset):
 
 
 def collate(samples: Sequence[Sample]) -> dict[str, torch.Tensor]:
-    """Flat point batch per the data ↔ model contract (``coord``, ``grid_coord``, ``feat``, ``offset`` …)."""
+    """Flat point batch per the data ↔ model contract (``coord``, ``grid_coord``, ``feat``, ``offset`` …;
+    ``box`` (B, 7), the human box in the sensor frame, when every sample has one)."""
     counts = np.array([len(s["coord"]) for s in samples], dtype=np.int64)
 
     def cat(key: str, dtype: torch.dtype) -> torch.Tensor:
@@ -262,6 +263,7 @@ def collate(samples: Sequence[Sample]) -> dict[str, torch.Tensor]:
         "sequence": stack("sequence", torch.int64),
         "frame_index": stack("frame_index", torch.int64),
         "dataset": stack("dataset", torch.int64),
+        **({"box": stack("box", torch.float32)} if all("box" in s for s in samples) else {}),
     }
 
 
