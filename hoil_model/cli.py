@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
 
 from hoil_model import build_model, load_recipe
+from hoil_model.evaluate import clean_json, evaluate_checkpoint, show_frame
+from hoil_model.train import pretrain
 from hoilgen import console
 
 app = console.make_app("hoil", "Train and evaluate the HOIL 3D human pose model on hoilgen shards.")
@@ -30,6 +33,68 @@ def info_command(recipe: Path = typer.Argument(..., help="recipe file (TOML), e.
     for name, n in counts.items():
         print(f"  {name:<18} {n:>12,}")
     print(f"  {'total':<18} {total:>12,}  ({total / 1e6:.2f} M)")
+
+
+@app.command("pretrain")
+def pretrain_command(
+    recipe: Path = typer.Option(..., "--recipe", help="recipe file (TOML), e.g. recipes/pretrain_cpu.toml"),
+    set_: list[str] = typer.Option([], "--set", help="override a recipe key: section.key=value (value as TOML); repeatable"),
+    out: Path = typer.Option(Path("runs/pretrain"), "--out", help="run folder: recipe, checkpoints, metrics, curves"),
+    resume: bool = typer.Option(False, "--resume", help="continue from OUT/checkpoints/last.pt (fresh start if none)"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="show the progress bar"),
+) -> None:
+    """Pre-train HOIL per a recipe; under torchrun, one process per device (DDP)."""
+    summary = pretrain(load_recipe(recipe, set_), out, resume=resume, progress=progress)
+    if not summary["main"]:
+        return
+    losses = summary["losses"]
+    if losses:
+        print(f"steps:       {summary['steps']} of {summary['total_steps']} ({summary['steps_per_epoch']} per epoch)")
+        print(f"last loss:   {losses['total']:.4f} (coord {losses.get('coord', float('nan')):.4f})")
+    else:
+        print(f"steps:       {summary['steps']} of {summary['total_steps']} (nothing left to train)")
+    if summary["evaluation"]:
+        _print_pose(summary["evaluation"], "validation")
+    print(f"checkpoint:  {summary['checkpoint']}")
+
+
+@app.command("evaluate")
+def evaluate_command(
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="checkpoint file (runs/NAME/checkpoints/last.pt)"),
+    data: list[str] = typer.Option(..., "--data", help="shard, folder of shards or glob; repeatable"),
+    json_out: Path | None = typer.Option(None, "--json", help="also write every figure to this JSON file"),
+    batch_size: int | None = typer.Option(None, "--batch-size", min=1, help="default: the recipe's data.batch_size"),
+) -> None:
+    """MPJPE, PCK-3/5 (per joint too) beside the mean-pose floors; segmentation and contact scores."""
+    result = evaluate_checkpoint(checkpoint, data, batch_size)
+    _print_pose(result, "evaluation")
+    print(f"per joint:   " + ", ".join(f"{k} {v:.0f}" for k, v in result["per_joint_mm"].items()))
+    print(f"segmentation mIoU {result['seg_miou']:.1f} %, point contact F1 {result['contact_f1']:.1f} %, "
+          f"keypoint contact F1 {result['keypoint_contact_f1']:.1f} %")
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(clean_json(result), indent=2) + "\n")
+        print(f"json:        {json_out}")
+
+
+@app.command("show")
+def show_command(
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="checkpoint file"),
+    data: Path = typer.Option(..., "--data", help="one shard"),
+    frame: int = typer.Option(0, "--frame", min=0, help="frame index in the shard"),
+    png: Path = typer.Option(..., "--png", help="picture to write"),
+) -> None:
+    """Draw one frame: its points with the predicted and true skeletons (front, side, top)."""
+    result = show_frame(checkpoint, data, frame, png)
+    print(f"{png}: MPJPE {result['mpjpe_mm']:.1f} mm (mean-pose floor {result['baseline_mpjpe_mm']:.1f} mm)")
+
+
+def _print_pose(result: dict, label: str) -> None:
+    print(f"{label}:  {result['frames']} frames: MPJPE {result['mpjpe_mm']:.1f} mm, PCK-3 {result['pck3']:.1f} %, "
+          f"PCK-5 {result['pck5']:.1f} %  (wrists {result['wrists_mm']:.1f} mm, ankles {result['ankles_mm']:.1f} mm)")
+    print(f"floor:       mean pose in the box frame: MPJPE {result['baseline_mpjpe_mm']:.1f} mm, PCK-3 "
+          f"{result['baseline_pck3']:.1f} %, PCK-5 {result['baseline_pck5']:.1f} %; centre only: "
+          f"{result['baseline_centre_mpjpe_mm']:.1f} mm; model / floor {result['ratio_to_floor']:.2f}")
 
 
 def main(argv: list[str] | None = None) -> None:
