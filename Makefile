@@ -6,7 +6,21 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hoil-installed
 TORCH_VERSION := 2.13.0
 
-.PHONY: install test test-all bench clean
+.PHONY: install test test-all bench clean pretrain pretrain-data
+
+# Pre-training (`make pretrain`): the default procedural data, then `hoil pretrain` and `hoil evaluate`.
+# The data is the paper's five-profile mixture (`--dataset mix`, 1:40:30:1:1) plus `road` pedestrians, rendered
+# once into data/pretrain/{train,val}; train with seed 0, validation with seed 1 (other subjects and sequences).
+# Renders and training resume where an interrupted run stopped. DATA_SETS points any recipe at that data; set
+# DATA_SETS= (empty) to train on the recipe's own [data] instead.
+RECIPE ?= recipes/pretrain_cpu.toml
+RUN ?= runs/pretrain
+DATA := data/pretrain
+TRAIN_FRAMES ?= 1600
+VAL_FRAMES ?= 200
+RENDER := $(VENV)/bin/hoilgen render --shard-size 200 --resume
+DATA_SETS ?= --set 'data.train=["$(DATA)/train/mix", "$(DATA)/train/road"]' --set 'data.ratios=[1, 1]' \
+	--set 'data.val=["$(DATA)/val/mix", "$(DATA)/val/road"]'
 
 install: $(STAMP)
 
@@ -27,6 +41,17 @@ test-all: install
 
 bench: install
 	$(PY) -m tests.bench --out bench.json
+
+pretrain-data: install
+	$(RENDER) --dataset mix --seed 0 --frames $$(( $(TRAIN_FRAMES) * 3 / 4 )) --out $(DATA)/train/mix
+	$(RENDER) --dataset road --seed 0 --frames $$(( $(TRAIN_FRAMES) / 4 )) --out $(DATA)/train/road
+	$(RENDER) --dataset mix --seed 1 --frames $$(( $(VAL_FRAMES) * 3 / 4 )) --out $(DATA)/val/mix
+	$(RENDER) --dataset road --seed 1 --frames $$(( $(VAL_FRAMES) / 4 )) --out $(DATA)/val/road
+
+pretrain: pretrain-data
+	$(VENV)/bin/hoil pretrain --recipe $(RECIPE) --out $(RUN) --resume $(DATA_SETS)
+	$(VENV)/bin/hoil evaluate --checkpoint $(RUN)/checkpoints/last.pt --data $(DATA)/val/mix --data $(DATA)/val/road \
+		--json $(RUN)/eval.json
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info .pytest_cache bench.json

@@ -136,3 +136,51 @@ def test_hoil_info_reports_a_bad_recipe_in_one_line(tmp_path):
     proc = _hoil("info", str(bad))
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "model.backbone.enc_depthz: unknown key" in proc.stderr
+
+
+def test_recipe_files_without_a_model_section_and_binary_files_are_refused(tmp_path):
+    empty = tmp_path / "empty.toml"
+    empty.write_text("# nothing here\n")
+    with pytest.raises(UserError, match=r"empty.toml: a recipe must have a \[model\] section \(found nothing\)"):
+        load_recipe(empty)
+    data_only = tmp_path / "data_only.toml"
+    data_only.write_text("[data]\nbatch_size = 4\n")
+    with pytest.raises(UserError, match=r"found \[data\]"):
+        load_recipe(data_only)
+    binary = tmp_path / "model.pt"
+    binary.write_bytes(b"PK\x03\x04\xff\xfe\x00\x01" * 64)
+    with pytest.raises(UserError, match=r"model.pt: not a TOML text file \(not UTF-8 at byte 4\)"):
+        load_recipe(binary)
+
+
+def test_set_overrides_get_the_recipes_own_checks():
+    path = RECIPES / "pretrain_cpu.toml"
+    recipe = load_recipe(path, ["data.batch_size=8", "train.lr=1e-3", "train.schedule=onecycle",
+                                'data.train=["a", "b"]', "model.backbone.drop_path=0"])
+    assert recipe.data.batch_size == 8 and recipe.train.lr == 1e-3 and recipe.train.schedule == "onecycle"
+    assert recipe.data.train == ("a", "b") and recipe.model.backbone.drop_path == 0.0
+    for item, message in (("train.lr=fast", r"train.lr: expected a number, got a string \('fast'\)"),
+                          ("data.batch_size=2.5", "data.batch_size: expected an integer"),
+                          ("train.nope=1", "train.nope: unknown key"),
+                          ("data.batch_size.x=1", "data.batch_size is a value, not a section"),
+                          ("train.schedule=linear", "train.schedule: expected one of 'cosine', 'onecycle', 'constant'")):
+        with pytest.raises(UserError, match=message):
+            load_recipe(path, [item])
+
+
+def test_recipe_round_trips_through_its_toml_dump():
+    import tomllib
+
+    from hoil_model.recipe import dump_toml, recipe_table
+
+    for name in ("pretrain_cpu.toml", "pretrain_paper.toml"):
+        recipe = load_recipe(RECIPES / name)
+        assert parse_recipe(tomllib.loads(dump_toml(recipe_table(recipe)))) == recipe
+
+
+def test_shipped_recipes_have_a_train_section():
+    cpu, paper = load_recipe(RECIPES / "pretrain_cpu.toml"), load_recipe(RECIPES / "pretrain_paper.toml")
+    assert cpu.train.steps > 0 and cpu.data.train and cpu.data.val
+    t = paper.train
+    assert (t.epochs, t.lr, t.schedule, t.amp, t.device) == (50, 3e-4, "cosine", "bf16", "auto")
+    assert paper.data.batch_size == 64 and paper.data.grid_size == 0.01
