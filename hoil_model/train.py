@@ -380,8 +380,10 @@ def pretrain(recipe: Recipe, out: str | Path, resume: bool = False, progress: bo
                              "samples_per_s": rate})
                 if step == total or (t.checkpoint_every and step % t.checkpoint_every == 0):
                     save(step, epoch, consumed, _gather_rng(world, ckpt.rng_state()))
+                    tick = time.perf_counter()
                 if step < total and t.eval_every and step % t.eval_every == 0:
                     run_eval(step, epoch)
+                    tick = time.perf_counter()
                 if step >= total:
                     break
         if state is None or int(state["step"]) < total:

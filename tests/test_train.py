@@ -190,7 +190,7 @@ def test_two_process_ddp_matches_one_process_on_the_same_global_batch(tmp_path):
 @pytest.mark.slow
 def test_overfitting_eight_frames_beats_the_mean_pose_floor(tmp_path):
     """Learning test: training-set MPJPE must drop well below the mean-pose floor (model quality)."""
-    shards = tiny_shards(tmp_path / "s", n_frames=8, points=300)
+    shards = tiny_shards(tmp_path / "s", n_frames=8, points=300, sequences=8)  # eight arm-swing phases
     recipe = load_recipe(tiny_recipe(tmp_path / "r.toml", [shards], steps=300, batch_size=8, lr=2e-3, warmup=20,
                                      log_every=50),
                          DETERMINISTIC[:3] + ["data.object_removal=0", "data.flip=0", "data.rotate=false"])

@@ -31,17 +31,17 @@ decoder_dropout = 0.1
 """
 
 
-def tiny_shards(root: Path, n_frames: int = 12, seed: int = 0, points: int = 200) -> Path:
-    """A folder with one small synthetic shard of ``n_frames`` frames (two sequences)."""
+def tiny_shards(root: Path, n_frames: int = 12, seed: int = 0, points: int = 200, sequences: int = 2) -> Path:
+    """A folder with one small synthetic shard of ``n_frames`` frames in ``sequences`` sequences."""
     write_shard(root / "shard-00000.zarr", n_frames=n_frames, points_per_frame=points, seed=seed,
-                object_probability=1.0)
+                object_probability=1.0, n_sequences=sequences)
     return root
 
 
 def tiny_recipe(path: Path, train: list[Path], val: list[Path] | None = None, *, batch_size: int = 4,
                 data: dict | None = None, **train_keys) -> Path:
     """Write a tiny recipe to ``path`` and return it."""
-    train_table = {"steps": 3, "lr": 1e-3, "log_every": 1, "seed": 0, "device": "cpu", **train_keys}
+    train_table = {"steps": 3, "lr": 1e-3, "log_every": 1, "seed": 0, "device": "cpu", "threads": 1, **train_keys}
     data_table = {"train": [str(p) for p in train], "val": [str(p) for p in (val or [])], "batch_size": batch_size,
                   "workers": 0, **(data or {})}
     lines = [TINY_MODEL, "[data]"]
