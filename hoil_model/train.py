@@ -210,6 +210,14 @@ class _Logger:
             self.tb.close()
 
 
+def _drop_rows_after(path: Path, step: int) -> None:
+    """Forget the rows an interrupted run logged after its last checkpoint (a resumed run logs them again)."""
+    if not path.is_file():
+        return
+    kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
+    path.write_text("".join(line + "\n" for line in kept))
+
+
 def _state(step: int, epoch: int, consumed: int, total: int, model: HOIL, optimizer, scaler, table,
            mean_pose: MeanPose, rngs: list[dict[str, Any]]) -> dict[str, Any]:
     return {
@@ -296,6 +304,8 @@ def pretrain(recipe: Recipe, out: str | Path, resume: bool = False, progress: bo
     if world.main:
         out.mkdir(parents=True, exist_ok=True)
         (out / "recipe.toml").write_text(dump_toml(table))
+        if state:
+            _drop_rows_after(out / "metrics.jsonl", step)
     log = _Logger(out, world.main)
     autocast = (lambda: torch.autocast("cuda", dtype=torch.bfloat16 if amp == "bf16" else torch.float16)) \
         if amp != "off" else nullcontext

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 import torch
 
 import hoil_model
-from hoil_model.recipe import Recipe, load_recipe, parse_recipe
+from hoil_model.recipe import Recipe, dump_toml, load_recipe, parse_recipe, recipe_table
 from hoilgen.errors import UserError
 from tests.helpers.point_batches import make_batch
 
@@ -169,10 +170,6 @@ def test_set_overrides_get_the_recipes_own_checks():
 
 
 def test_recipe_round_trips_through_its_toml_dump():
-    import tomllib
-
-    from hoil_model.recipe import dump_toml, recipe_table
-
     for name in ("pretrain_cpu.toml", "pretrain_paper.toml"):
         recipe = load_recipe(RECIPES / name)
         assert parse_recipe(tomllib.loads(dump_toml(recipe_table(recipe)))) == recipe

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,13 +16,15 @@ import torch
 import hoil_model.losses as losses_module
 from hoil_model.checkpoint import load_checkpoint, save_atomic
 from hoil_model.data import ShardDataset
-from hoil_model.evaluate import eval_dataset, evaluate, MeanPose
+from hoil_model.evaluate import MeanPose, eval_dataset, evaluate, model_from_checkpoint
 from hoil_model.optim import TrainConfig, lr_at
 from hoil_model.recipe import load_recipe
 from hoil_model.sampling import MixtureSampler
 from hoil_model.train import GlobalBatches, NonFiniteLoss, World, pretrain
 from hoilgen.errors import UserError
+from hoilgen.shards import ShardWriter
 from tests.helpers.runs import tiny_recipe, tiny_shards, train_rows
+from tests.helpers.shards import OBJECTS, SENSOR, synthetic_frame
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -39,11 +42,13 @@ def test_resume_continues_with_the_same_losses_and_weights(tmp_path, shards):
     interrupted = tmp_path / "interrupted"
     (interrupted / "checkpoints").mkdir(parents=True)
     shutil.copy(straight / "checkpoints" / "step-3.pt", interrupted / "checkpoints" / "last.pt")
+    lines = (straight / "metrics.jsonl").read_text().splitlines()
+    (interrupted / "metrics.jsonl").write_text("\n".join(lines[:5]) + "\n")  # logged up to step 5, then killed
     pretrain(recipe, interrupted, resume=True, progress=False)
 
     first, second = train_rows(straight), train_rows(interrupted)
-    assert [r["step"] for r in second] == [4, 5, 6]
-    for a, b in zip(first[3:], second):
+    assert [r["step"] for r in second] == [1, 2, 3, 4, 5, 6]  # rows after the checkpoint are logged once
+    for a, b in zip(first[3:], second[3:]):
         assert a["lr"] == b["lr"] and a["epoch"] == b["epoch"]
         for term in ("total", "seg", "coord", "hoicl", "cppool"):
             assert b[term] == pytest.approx(a[term], rel=1e-5, abs=1e-6), (a["step"], term)
@@ -141,11 +146,6 @@ def test_checkpoints_load_weights_only_and_bad_files_are_one_line(tmp_path):
 
 def _equal_count_shard(path, n_frames=8, n_points=120, seed=0):
     """Frames of exactly ``n_points`` points, one per 1 cm voxel, all keypoints visible (DDP test)."""
-    from dataclasses import replace
-
-    from hoilgen.shards import ShardWriter
-    from tests.helpers.shards import OBJECTS, SENSOR, synthetic_frame
-
     rng = np.random.default_rng(seed)
     with ShardWriter(path, dataset="behave", source="procedural", sensor=SENSOR, fps=30.0,
                      generator={"seed": seed}, objects=OBJECTS) as writer:
@@ -196,8 +196,6 @@ def test_overfitting_eight_frames_beats_the_mean_pose_floor(tmp_path):
                          DETERMINISTIC[:3] + ["data.object_removal=0", "data.flip=0", "data.rotate=false"])
     summary = pretrain(recipe, tmp_path / "run", progress=False)
     state = load_checkpoint(summary["checkpoint"])
-    from hoil_model.evaluate import model_from_checkpoint
-
     model, _ = model_from_checkpoint(state)
     result = evaluate(model, eval_dataset([str(shards)], recipe.data), MeanPose.from_state(state["mean_pose"]), 8)
     (tmp_path.parent / "learning.json").write_text(json.dumps(result))
