@@ -98,3 +98,13 @@ def test_resume_of_a_finished_run_trains_nothing(run, capsys):
                             "--set", "data.batch_size=2"], capsys)
     assert code == 0 and "nothing left to train" in stdout
     assert [r["step"] for r in train_rows(out)] == [1, 2, 3]
+
+
+def test_a_blown_up_run_stops_with_one_line_and_exit_2(run, tmp_path, capsys):
+    _, recipe, _ = run
+    code, _, stderr = _run(["pretrain", "--recipe", recipe, "--out", tmp_path / "nan", "--no-progress",
+                            "--set", "train.lr=1e30", "--set", "train.steps=4", "--set", "data.val=[]"], capsys)
+    lines = stderr.strip().splitlines()
+    assert code == 2 and len(lines) == 1
+    assert "is nan at step 2; the last good state (step 1) is saved in" in lines[0]
+    assert (tmp_path / "nan" / "checkpoints" / "last.pt").is_file()
