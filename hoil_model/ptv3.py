@@ -45,6 +45,7 @@ class BackboneConfig:
     orders: tuple[str, ...] = ORDERS
     shuffle_orders: bool = True
     stem_kernel: int = 5
+    bn_momentum: float = 0.01  # PTv3's; short CPU schedules need ~0.1 for usable running statistics
 
     def __post_init__(self) -> None:
         stages = len(self.enc_depths)
@@ -75,6 +76,8 @@ class BackboneConfig:
             raise UserError("model.backbone.mlp_ratio: must be positive")
         if self.stem_kernel < 1 or self.stem_kernel % 2 == 0:
             raise UserError("model.backbone.stem_kernel: must be odd and positive")
+        if not 0.0 < self.bn_momentum <= 1.0:
+            raise UserError("model.backbone.bn_momentum: must be in (0, 1]")
 
 
 @dataclass(frozen=True)
@@ -233,10 +236,8 @@ def segment_mean(
 
 
 class DropPath(nn.Module):
-    """Stochastic depth per sample: drops a block's residual branch for whole samples of the batch.
-
-    (timm's DropPath applied to a flat (N, C) tensor, as in PTv3, drops single points instead.)
-    """
+    """Stochastic depth as PTv3 applies timm's DropPath to its flat (N, C) features: each point's
+    residual branch is dropped on its own with probability ``p`` (kept ones scaled by 1/(1-p))."""
 
     def __init__(self, p: float):
         super().__init__()
@@ -246,8 +247,8 @@ class DropPath(nn.Module):
         if not self.training or self.p == 0.0:
             return x
         keep = 1.0 - self.p
-        mask = (torch.rand(level.batch_size, device=x.device) < keep).to(x.dtype) / keep
-        return x * mask[level.batch, None]
+        mask = (torch.rand(x.shape[0], 1, device=x.device) < keep).to(x.dtype) / keep
+        return x * mask
 
     def extra_repr(self) -> str:
         return f"p={self.p}"
@@ -345,8 +346,22 @@ class Block(nn.Module):
         return feat + self.drop_path(self.mlp(self.norm2(feat)), level)
 
 
-def _bn(channels: int) -> nn.BatchNorm1d:
-    return nn.BatchNorm1d(channels, eps=1e-3, momentum=0.01)  # PTv3's settings
+class PointBatchNorm(nn.BatchNorm1d):
+    """BatchNorm over the points of a level (PTv3's eps 1e-3).
+
+    A training batch can hold a single point at a coarse level (one small sample whose points
+    share a cell): one value has no variance, so such a call normalises with the running
+    statistics and leaves them unchanged, instead of failing.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.training and x.shape[0] < 2:
+            return F.batch_norm(x, self.running_mean, self.running_var, self.weight, self.bias, False, 0.0, self.eps)
+        return super().forward(x)
+
+
+def _bn(channels: int) -> PointBatchNorm:
+    return PointBatchNorm(channels, eps=1e-3)  # momentum: BackboneConfig.bn_momentum, set by PTv3
 
 
 class Stem(nn.Module):
@@ -453,6 +468,9 @@ class PTv3(nn.Module):
                     for rate in rates
                 )
             )
+        for module in self.modules():
+            if isinstance(module, PointBatchNorm):
+                module.momentum = c.bn_momentum
 
     @property
     def out_channels(self) -> int:

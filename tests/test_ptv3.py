@@ -199,17 +199,19 @@ def test_orders_are_shuffled_in_training_and_fixed_in_eval():
     assert model.make_level(batch["coord"], batch["grid_coord"], batch["offset"]).block_orders == (0, 1, 2, 3)
 
 
-def test_drop_path_drops_whole_samples():
+def test_drop_path_drops_single_points_as_ptv3():
     from hoil_model.ptv3 import DropPath
 
     torch.manual_seed(0)
-    batch = _batch([50, 60, 70, 80, 90, 100])
+    batch = _batch([500, 600, 700])
     level = _level(batch)
     drop = DropPath(0.5).train()
     out = drop(torch.ones(level.n, 4), level)
+    assert set(torch.unique(out).tolist()) == {0.0, 2.0}
+    assert bool((out == out[:, :1]).all())  # a point's channels go together
     for s in _sample_slices(batch["offset"]):
-        assert len(torch.unique(out[s])) == 1  # all kept (×2) or all dropped (0) within a sample
-    assert set(torch.unique(out).tolist()) <= {0.0, 2.0}
+        assert 0.35 < float((out[s, 0] == 0).float().mean()) < 0.65  # points within one sample differ
+    assert torch.equal(drop.eval()(torch.ones(level.n, 4), level), torch.ones(level.n, 4))
 
 
 def test_default_config_has_ptv3_base_size():
@@ -237,3 +239,21 @@ def test_bad_offsets_are_rejected():
         PointLevel.from_points(batch["coord"], batch["grid_coord"], torch.tensor([20, 20, n]), ORDERS)
     with pytest.raises(ValueError, match="offset"):
         PointLevel.from_points(batch["coord"], batch["grid_coord"], torch.tensor([20, n - 1]), ORDERS)
+
+
+def test_batch_norm_momentum_comes_from_the_config_and_one_point_keeps_running_stats():
+    from hoil_model.ptv3 import PointBatchNorm
+
+    model = PTv3(BackboneConfig(**{**TINY.__dict__, "bn_momentum": 0.1}), 3)
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    assert norms and all(isinstance(m, PointBatchNorm) and m.momentum == 0.1 for m in norms)
+    bn = norms[0].train()
+    before = bn.running_mean.clone(), bn.running_var.clone()
+    one = torch.randn(1, bn.num_features)
+    expected = (one - before[0]) / torch.sqrt(before[1] + bn.eps) * bn.weight + bn.bias
+    assert torch.allclose(bn(one), expected, atol=1e-6)
+    assert torch.equal(bn.running_mean, before[0]) and torch.equal(bn.running_var, before[1])
+    bn(torch.randn(4, bn.num_features) + 5.0)
+    assert bn.running_mean.mean() > 0.4  # a real batch updates them with momentum 0.1
+    with pytest.raises(UserError, match="bn_momentum"):
+        BackboneConfig(bn_momentum=0.0)
