@@ -236,7 +236,7 @@ class HOICL(nn.Module):
     def __init__(
         self, dim: int, *, hmlc: float = 0.05, tsc: float = 0.05, fir: float = 1.0, hoc: float = 1.0,
         supcon: float = 0.0, tau: float = 0.07, tau_base: float = 0.07, hmlc_variant: str = "hmce",
-        background: bool = True, max_per_class: int = 256, max_points: int = 4096,
+        background: bool = False, max_per_class: int = 256, max_points: int = 4096,
         tsc_momentum: float = 0.9, tsc_assign_every: int = 100, tsc_target_steps: int = 500, seed: int = 0,
     ) -> None:
         super().__init__()

@@ -1,7 +1,9 @@
 """HOIL's objectives: pre-training terms (paper Sec. 3.6, Supp. S1) and the fine-tuning limb loss.
 
 Pre-training: ``L = 1.0 L_seg + 1.0 L_contact + 0.5 L_coord + 0.02 L_K_contact + 1.0 L_HOICL
-+ 1.0 L_CPPool``. Every weight lives in :class:`LossConfig`; a weight of 0 skips computing the
++ 1.0 L_CPPool``, plus ``1.0 L_vote``, the smooth-L1 of every point's keypoint vote (the
+readout of :class:`hoil_model.heads.KeypointHeads`; not in the paper, whose direct regression
+does not learn on small budgets — weight 0 gives the paper's objective). Every weight lives in :class:`LossConfig`; a weight of 0 skips computing the
 term, which is how the paper's ablations switch parts off. Point contact labels 255 (background)
 are ignored everywhere. Fine-tuning: ``L = 1.0 L_heatmap + 0.1 L_limb`` (heatmaps in
 :mod:`hoil_model.heatmaps`).
@@ -19,7 +21,7 @@ from torch import Tensor, nn
 from hoil_model.contrastive import HOICL
 from hoil_model.heatmaps import HeatmapGrid, heatmap_kl_loss, soft_decode
 from hoilgen.errors import UserError
-from hoilgen.shards import CONTACT_UNDEFINED
+from hoilgen.shards import BACKGROUND, CONTACT_UNDEFINED
 
 # SMPL kinematic tree: parent of each of the 24 joints (-1 for the pelvis root).
 SMPL_PARENTS = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21)
@@ -32,6 +34,7 @@ class LossConfig:
     seg: float = 1.0
     contact: float = 1.0
     coord: float = 0.5
+    vote: float = 1.0
     keypoint_contact: float = 0.02
     hoicl: float = 1.0
     cppool: float = 1.0
@@ -43,7 +46,7 @@ class LossConfig:
     temperature: float = 0.07
     base_temperature: float = 0.07
     hmlc_variant: str = "hmce"
-    contrast_background: bool = True
+    contrast_background: bool = False  # the paper contrasts "all body-object parts": 24 parts + object
     contrast_max_per_class: int = 256
     contrast_max_points: int = 4096
     tsc_momentum: float = 0.9
@@ -107,6 +110,20 @@ def keypoint_coord_loss(pred: Tensor, target: Tensor, visible: Tensor) -> Tensor
     diff = pred.float() - target.float()
     diff = torch.where(visible[..., None], diff, torch.zeros_like(diff))
     return (diff**2).sum() / (3.0 * n)
+
+
+def keypoint_vote_loss(votes: Tensor, coord: Tensor, batch: Tensor, keypoints: Tensor, visible: Tensor,
+                       part: Tensor, beta: float = 0.05) -> Tensor:
+    """Smooth-L1 (metres, ``beta``) of every human or object point's vote ``votes`` (N, K, 3)
+    against its offset to each visible keypoint of its sample, ``keypoints[batch] - coord``.
+
+    Background points do not vote for the person. 0 when nothing is supervised.
+    """
+    mask = visible.bool()[batch] & (part != BACKGROUND)[:, None]
+    if not bool(mask.any()):
+        return _zero(votes)
+    target = keypoints.float()[batch] - coord.float()[:, None, :]
+    return F.smooth_l1_loss(votes.float()[mask], target[mask], beta=beta)
 
 
 def keypoint_contact_loss(logits: Tensor, contact: Tensor) -> Tensor:
@@ -177,7 +194,7 @@ class PretrainLoss(nn.Module):
 
     Holds HOICL's state (TSC targets, centroids, assignment) as buffers, so it belongs inside the
     model for checkpoints and DDP buffer broadcast. ``forward`` returns the unweighted terms that
-    ran (``seg``, ``contact``, ``coord``, ``keypoint_contact``, ``cppool`` with ``cppool_part`` /
+    ran (``seg``, ``contact``, ``coord``, ``vote``, ``keypoint_contact``, ``cppool`` with ``cppool_part`` /
     ``cppool_contact``, ``hoicl`` with ``hoicl_<part>``) and the weighted ``total``.
     """
 
@@ -204,6 +221,9 @@ class PretrainLoss(nn.Module):
             terms["contact"] = point_contact_loss(outputs["contact_logits"], batch["contact"])
         if c.coord:
             terms["coord"] = keypoint_coord_loss(outputs["keypoints"], batch["keypoints"], batch["keypoint_visible"])
+        if c.vote and "keypoint_votes" in outputs:
+            terms["vote"] = keypoint_vote_loss(outputs["keypoint_votes"], batch["coord"], batch["batch"],
+                                               batch["keypoints"], batch["keypoint_visible"], batch["part"])
         if c.keypoint_contact:
             terms["keypoint_contact"] = keypoint_contact_loss(outputs["keypoint_contact_logits"], batch["keypoint_contact"])
         if c.cppool and outputs.get("cppool"):
@@ -213,7 +233,7 @@ class PretrainLoss(nn.Module):
             parts = self.hoicl(outputs["embedding"], batch["part"], batch["contact"])
             terms["hoicl"] = parts.pop("total")
             terms.update({f"hoicl_{name}": value for name, value in parts.items()})
-        weights = {"seg": c.seg, "contact": c.contact, "coord": c.coord, "keypoint_contact": c.keypoint_contact,
+        weights = {"seg": c.seg, "contact": c.contact, "coord": c.coord, "vote": c.vote, "keypoint_contact": c.keypoint_contact,
                    "cppool": c.cppool, "hoicl": c.hoicl}
         total = _zero(outputs["seg_logits"])
         for name, weight in weights.items():
