@@ -124,12 +124,45 @@ class PointHeads(nn.Module):
 
 
 class KeypointHeads(nn.Module):
-    """Per-query 3D coordinates (model frame, metres) and keypoint contact logit."""
+    """Per-query 3D coordinates (model frame, metres) and keypoint contact logit.
 
-    def __init__(self, dim: int):
+    Keypoints are read out where the points are. Every point votes for every query: an offset
+    ``o_ik`` from the point to keypoint k (an MLP of the point's feature plus the query's). Each
+    query attends over the level-0 points (one head, scaled dot product) and its keypoint is the
+    attention-weighted mean of the votes, ``p_k = Σ_i w_ki (x_i + o_ik)``. Regressing absolute
+    coordinates straight from the query (DAPT's head) makes the network learn a coordinate
+    system through layer norms and collapses to the mean pose on small budgets; votes are
+    translation-equivariant from the first step, and every point's vote is supervised
+    (:func:`hoil_model.losses.keypoint_vote_loss`), a dense signal where the keypoints give 16
+    numbers a sample. Votes work for any number of queries (fine-tuning re-initialises them).
+    """
+
+    def __init__(self, dim: int, vote_dim: int = 64):
         super().__init__()
-        self.coord = mlp_head(dim, dim, 3)
+        self.query = nn.Linear(dim, dim)
+        self.key = nn.Linear(dim, dim)
+        self.vote_point = nn.Linear(dim, vote_dim)
+        self.vote_query = nn.Linear(dim, vote_dim)
+        self.vote_out = nn.Sequential(nn.LayerNorm(vote_dim), nn.GELU(), nn.Linear(vote_dim, 3))
+        nn.init.normal_(self.vote_out[-1].weight, std=1e-3)
+        nn.init.zeros_(self.vote_out[-1].bias)
         self.contact = mlp_head(dim, dim, 1)
 
-    def forward(self, queries: torch.Tensor) -> dict[str, torch.Tensor]:
-        return {"keypoints": self.coord(queries), "keypoint_contact_logits": self.contact(queries).squeeze(-1)}
+    def forward(
+        self, queries: torch.Tensor, feat: torch.Tensor, coord: torch.Tensor, batch: torch.Tensor, counts: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
+        keys, pad = pad_per_sample(self.key(feat), batch, counts)
+        logits = torch.einsum("bkc,blc->bkl", self.query(queries), keys) / keys.shape[-1] ** 0.5
+        weights = torch.softmax(logits.masked_fill(pad[:, None, :], float("-inf")), dim=-1)
+        position = torch.arange(len(batch), device=batch.device) - (torch.cumsum(counts, 0) - counts)[batch]
+        point_weights = weights[batch, :, position]  # (N, K): each point's weight in its sample's queries
+        votes = self.vote_out(self.vote_point(feat)[:, None, :] + self.vote_query(queries)[batch])  # (N, K, 3)
+        targets = coord.to(votes.dtype)[:, None, :] + votes
+        keypoints = queries.new_zeros(queries.shape[0], queries.shape[1], 3).index_add_(
+            0, batch, point_weights[..., None] * targets
+        )
+        return {
+            "keypoints": keypoints,
+            "keypoint_votes": votes,
+            "keypoint_contact_logits": self.contact(queries).squeeze(-1),
+        }

@@ -88,7 +88,11 @@ class HOIL(nn.Module):
             memory = point_feat if j == n_stages - 1 else out.decoder[j]
             q = layer(q, memory, stage_level.coord, stage_level.batch, stage_level.counts)
 
-        outputs: dict[str, Any] = {**self.point_heads(point_feat), **self.keypoint_heads(q)}
+        top = out.levels[0]
+        outputs: dict[str, Any] = {
+            **self.point_heads(point_feat),
+            **self.keypoint_heads(q, point_feat, top.coord, top.batch, top.counts),
+        }
         outputs["cppool"] = self._cppool_outputs(out.pool_aux, out.levels, batch)
         return outputs
 

@@ -218,3 +218,61 @@ def test_a_batch_from_the_data_pipeline_trains(tmp_path):
     terms = model.losses(out, batch)
     terms["total"].backward()
     assert torch.isfinite(terms["total"]) and terms["seg"] > 0
+
+
+def test_keypoints_are_anchored_on_the_points_and_move_with_them():
+    """The readout: an attention-weighted mean of the points' votes. At initialisation the votes are
+    near zero (keypoints inside each sample's own points); shifting the points shifts the keypoints,
+    and a sample's keypoints depend on its own points only."""
+    from hoil_model.heads import KeypointHeads
+
+    torch.manual_seed(0)
+    head = KeypointHeads(16)
+    batch = torch.tensor([0] * 5 + [1] * 3)
+    counts = torch.tensor([5, 3])
+    coord = torch.randn(8, 3)
+    feat = torch.randn(8, 16)
+    queries = torch.randn(2, 4, 16)
+    out = head(queries, feat, coord, batch, counts)
+    assert out["keypoint_votes"].shape == (8, 4, 3) and float(out["keypoint_votes"].abs().max()) < 0.02
+    for b, rows in enumerate((slice(0, 5), slice(5, 8))):
+        lo, hi = coord[rows].min(0).values, coord[rows].max(0).values
+        assert bool(((out["keypoints"][b] >= lo - 0.02) & (out["keypoints"][b] <= hi + 0.02)).all())
+    shift = torch.tensor([3.0, -2.0, 0.5])
+    moved = head(queries, feat, coord + shift, batch, counts)
+    assert torch.allclose(moved["keypoints"], out["keypoints"] + shift, atol=1e-5)
+    other = coord.clone()
+    other[5:] += 10.0  # sample 1's points move: sample 0's keypoints do not
+    assert torch.allclose(head(queries, feat, other, batch, counts)["keypoints"][0], out["keypoints"][0])
+
+
+def test_overfitting_a_batch_moves_the_keypoints_early():
+    """The keypoint path learns from the first steps (DAPT's direct regression did not move in 100)."""
+    model = _model(config=TINY, loss=LossConfig(seg=0, contact=0, keypoint_contact=0, hoicl=0, cppool=0, coord=1.0))
+    batch = _batch(seed=3)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    errors = []
+    for _ in range(40):
+        out = model(batch)
+        err = (out["keypoints"] - batch["keypoints"]).norm(dim=-1)[batch["keypoint_visible"]].mean()
+        errors.append(float(err))
+        opt.zero_grad()
+        model.losses(out, batch)["total"].backward()
+        opt.step()
+    assert errors[-1] < 0.5 * errors[0]
+
+
+def test_a_single_point_coarse_level_trains():
+    """One small sample whose points share every coarse cell: BatchNorm sees one value and must not fail."""
+    from hoil_model.data import collate
+    from tests.helpers.point_batches import make_sample
+
+    sample = make_sample(np.random.default_rng(1), 200)
+    keep = np.arange(3)
+    tiny = {k: (v[keep] if isinstance(v, np.ndarray) and len(v) == len(sample["coord"]) else v) for k, v in sample.items()}
+    tiny["coord"] = np.array([[0.0, 0, 0], [0.01, 0, 0], [0, 0.01, 0]], np.float32)
+    tiny["feat"], tiny["grid_coord"] = tiny["coord"].copy(), np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    batch = collate([tiny])
+    model = _model().train()
+    out = model(batch)
+    assert torch.isfinite(model.losses(out, batch)["total"])
