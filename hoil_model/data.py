@@ -23,7 +23,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from hoil_model.sampling import BlockTable, MixtureSampler, SampleKey
-from hoil_model.transforms import AugmentConfig, Sample, augment, center_on, grid_sample
+from hoil_model.transforms import AugmentConfig, Sample, augment, center_on, crop_to_box, grid_sample, rotate_z
 from hoilgen.errors import UserError
 from hoilgen.shards import Shard, open_shard
 
@@ -52,6 +52,9 @@ class DataConfig(AugmentConfig):
     buffer_blocks: int = 8
     cache_blocks: int = 16
     seed: int = 0
+    crop: bool = True
+    crop_margin: float = 0.3
+    align: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -71,6 +74,8 @@ class DataConfig(AugmentConfig):
                 raise UserError(f"data.{name} must be ≥ 1, got {getattr(self, name)}")
         if self.workers < 0:
             raise UserError(f"data.workers must be ≥ 0, got {self.workers}")
+        if not 0.0 <= self.crop_margin < math.inf:
+            raise UserError(f"data.crop_margin must be a finite distance ≥ 0 m, got {self.crop_margin}")
 
     @property
     def train_ratios(self) -> tuple[float, ...]:
@@ -223,6 +228,11 @@ class ShardDataset(Dataset):
             frame, seed_words = int(index), (self.config.seed, -1, int(index))
         sample = self.raw_sample(frame)
         sample = center_on(sample, sample["box"][:3])
+        if self.config.crop:
+            centred_box = np.concatenate([np.zeros(3, np.float32), sample["box"][3:]])
+            sample = crop_to_box(sample, centred_box, self.config.crop_margin)
+        if self.config.align:
+            sample = rotate_z(sample, -float(sample["box"][6]))
         if self.train:
             rng = np.random.default_rng([w & 0xFFFFFFFFFFFFFFFF for w in seed_words])
             sample = grid_sample(augment(sample, self.config, rng), self.config.grid_size, rng)

@@ -43,6 +43,7 @@ class AugmentConfig:
     object_removal: float = 0.5
     flip: float = 0.5
     rotate: bool = True
+    rotate_range_deg: float = 180.0  # rotation about z drawn from ±this (180: any heading, the paper's)
     scale_min: float = 0.9
     scale_max: float = 1.1
     jitter_sigma: float = 0.005
@@ -57,6 +58,8 @@ class AugmentConfig:
             raise UserError(f"data.point_dropout is a fraction in [0, 1), got {self.point_dropout}")
         if not 0.0 < self.scale_min <= self.scale_max:
             raise UserError(f"data.scale_min/scale_max need 0 < min ≤ max, got {self.scale_min}, {self.scale_max}")
+        if not 0.0 <= self.rotate_range_deg <= 180.0:
+            raise UserError(f"data.rotate_range_deg must be in [0, 180], got {self.rotate_range_deg}")
         if self.jitter_sigma < 0 or self.jitter_clip < 0:
             raise UserError("data.jitter_sigma and data.jitter_clip must be ≥ 0")
 
@@ -83,6 +86,19 @@ def center_on(sample: Sample, center: np.ndarray) -> Sample:
     out = _moved(sample, sample["coord"] - c, sample["keypoints"] - c)
     out["center"] = c
     return out
+
+
+def crop_to_box(sample: Sample, box: np.ndarray, margin: float) -> Sample:
+    """Keep the points inside the 7-DoF ``box`` (centre, size, yaw; the sample's frame) grown by
+    ``margin`` metres on every side: the human and what is near it (a held object, the ground
+    under the feet), as a detector's crop gives it. Unchanged when no point would remain.
+    """
+    box = np.asarray(box, dtype=np.float64)
+    c, s = np.cos(box[6]), np.sin(box[6])
+    rel = sample["coord"] - box[:3]
+    local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], rel[:, 2]], axis=1)
+    keep = np.all(np.abs(local) <= box[3:6] / 2 + margin, axis=1)
+    return _points(sample, keep) if keep.any() else sample
 
 
 def remove_object(sample: Sample, min_points: int = 1) -> Sample:
@@ -173,7 +189,8 @@ def augment(sample: Sample, config: AugmentConfig, rng: np.random.Generator) -> 
     if draws[1] < config.flip:
         sample = flip_y(sample)
     if config.rotate:
-        sample = rotate_z(sample, rng.uniform(-np.pi, np.pi))
+        limit = np.deg2rad(config.rotate_range_deg)
+        sample = rotate_z(sample, rng.uniform(-limit, limit))
     if config.scale_min != 1.0 or config.scale_max != 1.0:
         sample = scale(sample, rng.uniform(config.scale_min, config.scale_max))
     if config.jitter_sigma > 0:

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from hoil_model.transforms import (
-    KEYPOINT_FLIP, KEYPOINT_JOINTS, OBJECT_KEYPOINT, PART_FLIP, AugmentConfig, augment, center_on, flip_y,
+    KEYPOINT_FLIP, KEYPOINT_JOINTS, OBJECT_KEYPOINT, PART_FLIP, AugmentConfig, augment, center_on, crop_to_box, flip_y,
     grid_sample, jitter, point_dropout, remove_object, rotate_z, scale,
 )
 from hoilgen.errors import UserError
@@ -133,3 +133,23 @@ def test_augment_is_deterministic_for_a_seed_and_respects_switches():
 def test_augment_config_rejects_bad_values(bad):
     with pytest.raises(UserError):
         AugmentConfig(**bad)
+
+
+def test_crop_to_box_keeps_what_lies_in_the_grown_rotated_box():
+    s = _sample(2000)
+    rng = np.random.default_rng(1)
+    s["coord"] = rng.uniform(-3, 3, (2000, 3)).astype(np.float32)
+    s["part"] = np.arange(2000)
+    yaw = 0.7
+    box = np.array([0.5, -0.2, 0.1, 1.0, 0.4, 1.8, yaw])
+    out = crop_to_box(s, box, 0.25)
+    c, sn = np.cos(yaw), np.sin(yaw)
+    rel = s["coord"] - box[:3]
+    local = np.stack([c * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + c * rel[:, 1], rel[:, 2]], 1)
+    inside = np.all(np.abs(local) <= box[3:6] / 2 + 0.25, 1)
+    assert 0 < inside.sum() < 2000
+    assert np.array_equal(out["part"], np.flatnonzero(inside))  # labels follow their points
+    assert np.array_equal(out["coord"], s["coord"][inside]) and np.array_equal(out["keypoints"], s["keypoints"])
+    assert len(crop_to_box(s, box, 1.0)["coord"]) > len(out["coord"])  # the margin grows the box
+    far = np.array([50.0, 50.0, 50.0, 0.1, 0.1, 0.1, 0.0])
+    assert crop_to_box(s, far, 0.0)["coord"] is s["coord"]  # nothing inside: the sample stays whole
