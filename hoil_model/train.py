@@ -104,7 +104,7 @@ def sync_batchnorm(module: nn.Module, cuda: bool) -> nn.Module:
     if cuda:
         return nn.SyncBatchNorm.convert_sync_batchnorm(module)
     for name, child in module.named_children():
-        if type(child) is nn.BatchNorm1d:
+        if isinstance(child, nn.BatchNorm1d) and not isinstance(child, AllReduceBatchNorm):  # PTv3's PointBatchNorm too
             synced = AllReduceBatchNorm(child.num_features, child.eps, child.momentum, child.affine,
                                         child.track_running_stats)
             synced.load_state_dict(child.state_dict())
