@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 import torch
+import torch.distributed as dist
 import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
@@ -164,10 +165,17 @@ class TargetedSupCon(nn.Module):
 
     @torch.no_grad()
     def update(self, z: Tensor, labels: Tensor) -> None:
-        """One EMA step of the centroids of the classes present; re-assign targets when due."""
+        """One EMA step of the centroids of the classes present; re-assign targets when due.
+
+        Under DDP the class sums and counts are all-reduced first, so every process moves its
+        centroids by the global batch's class means (and all keep the same assignment).
+        """
         n_classes = len(self.centroids)
         counts = torch.bincount(labels, minlength=n_classes).to(z.dtype)
         sums = torch.zeros_like(self.centroids, dtype=z.dtype).index_add_(0, labels, z.detach())
+        if dist.is_available() and dist.is_initialized():
+            dist.all_reduce(counts)
+            dist.all_reduce(sums)
         present = counts > 0
         mean = sums[present] / counts[present, None]
         blended = self.momentum * self.centroids[present] + (1.0 - self.momentum) * mean.to(self.centroids.dtype)
@@ -180,10 +188,10 @@ class TargetedSupCon(nn.Module):
 
     def forward(self, z: Tensor, labels: Tensor) -> Tensor:
         """TSC loss of embeddings ``z`` (N, D) with class ``labels`` (N,)."""
+        if self.training:
+            self.update(z, labels)  # also with no points: under DDP every process joins the all-reduce
         if len(z) == 0:
             return z.sum() * 0.0
-        if self.training:
-            self.update(z, labels)
         z = _at_least_float32(z)
         class_targets = self.targets[self.assignment].to(z.dtype)
         keys = torch.cat([z, class_targets])
