@@ -59,7 +59,7 @@ def _run(app: typer.Typer, prog_name: str, argv: list[str] | None) -> int:
         print(f"{prog_name}: error: {exc.format_message()}", file=sys.stderr)
         return 2
     except UserError as exc:
-        print(f"{prog_name}: error: {exc}", file=sys.stderr)
+        print(f"{prog_name}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except Interrupted as exc:
         print(f"{prog_name}: {exc}", file=sys.stderr)
@@ -68,6 +68,20 @@ def _run(app: typer.Typer, prog_name: str, argv: list[str] | None) -> int:
         print(f"{prog_name}: interrupted", file=sys.stderr)
         return 130
     return rc if isinstance(rc, int) else 0
+
+
+def one_line(exc: UserError) -> str:
+    """The error's own message on one line.
+
+    A DataLoader worker's error comes back re-raised with the worker's traceback in its message
+    (torch's ``ExceptionWrapper``): its last line, ``hoilgen.errors.UserError: MESSAGE``, holds it.
+    """
+    lines = str(exc).strip().splitlines() or [""]
+    last = lines[-1]
+    for prefix in (f"{UserError.__module__}.{UserError.__qualname__}: ", f"{UserError.__qualname__}: "):
+        if len(lines) > 1 and last.startswith(prefix):
+            return last[len(prefix):]
+    return " ".join(line.strip() for line in lines)
 
 
 @contextlib.contextmanager
