@@ -229,8 +229,7 @@ class ShardDataset(Dataset):
         sample = self.raw_sample(frame)
         sample = center_on(sample, sample["box"][:3])
         if self.config.crop:
-            centred_box = np.concatenate([np.zeros(3, np.float32), sample["box"][3:]])
-            sample = crop_to_box(sample, centred_box, self.config.crop_margin)
+            sample = crop_to_box(sample, sample["box"], self.config.crop_margin)
         if self.config.align:
             sample = rotate_z(sample, -float(sample["box"][6]))
         if self.train:
@@ -248,7 +247,7 @@ class ShardDataset(Dataset):
 
 def collate(samples: Sequence[Sample]) -> dict[str, torch.Tensor]:
     """Flat point batch per the data ↔ model contract (``coord``, ``grid_coord``, ``feat``, ``offset`` …;
-    ``box`` (B, 7), the human box in the sensor frame, when every sample has one)."""
+    ``box`` (B, 7), the human box in each sample's own frame, when every sample has one)."""
     counts = np.array([len(s["coord"]) for s in samples], dtype=np.int64)
 
     def cat(key: str, dtype: torch.dtype) -> torch.Tensor:

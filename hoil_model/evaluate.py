@@ -85,12 +85,13 @@ class MeanPose:
                 weights.append(np.full(shard.n_frames, float(ratio)))
         return cls.from_arrays(np.concatenate(kps), np.concatenate(vis), np.concatenate(boxes), np.concatenate(weights))
 
-    def predict(self, box: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Floor keypoints (B, 16, 3) of inputs with boxes (B, 7), in their centred frames (``center`` (B, 3)).
+    def predict(self, box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Floor keypoints (B, 16, 3) of inputs with boxes (B, 7), in the frame the boxes are given in
+        (a batch's ``box``: each sample's own frame, centred and, with ``data.align``, turned).
 
         Returns (with yaw, centre only)."""
-        box, center = np.asarray(box, np.float64), np.asarray(center, np.float64)
-        offset = (box[:, :3] - center)[:, None]
+        box = np.asarray(box, np.float64)
+        offset = box[:, None, :3]
         with_yaw = np.einsum("bij,kj->bki", _rot_z(box[:, 6]), self.box) + offset
         return with_yaw, self.centre[None] + offset
 
@@ -123,7 +124,7 @@ class Evaluation:
         gt = batch["keypoints"].numpy()
         vis = batch["keypoint_visible"].numpy()
         pred = outputs["keypoints"].detach().float().cpu().numpy()
-        with_yaw, centre = self.mean_pose.predict(batch["box"].numpy(), batch["center"].numpy())
+        with_yaw, centre = self.mean_pose.predict(batch["box"].numpy())
         body = list(BODY)
         self.joints.update(pred, gt, vis)
         self.model.update(pred[:, body], gt[:, body], vis[:, body])
@@ -241,7 +242,7 @@ def show_frame(path: str | Path, shard: str | Path, frame: int, png: str | Path)
     body = list(BODY)
     err = 1000.0 * np.linalg.norm(pred - true, axis=-1)
     mpjpe_mm = float(err[body][vis[body]].mean()) if vis[body].any() else float("nan")
-    floor, _ = MeanPose.from_state(state["mean_pose"]).predict(batch["box"].numpy(), batch["center"].numpy())
+    floor, _ = MeanPose.from_state(state["mean_pose"]).predict(batch["box"].numpy())
     floor_mm = float(1000.0 * np.linalg.norm(floor[0] - true, axis=-1)[body][vis[body]].mean())
     title = (f"{Path(shard).name} frame {frame} — MPJPE {mpjpe_mm:.0f} mm (mean-pose floor {floor_mm:.0f} mm), "
              f"checkpoint step {int(state['step'])}")

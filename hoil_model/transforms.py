@@ -3,7 +3,8 @@
 A sample holds per-point arrays (``coord`` (n, 3) f32, ``part`` (n,) i64, ``contact`` (n,) i64,
 optional ``intensity`` (n,) f32) and per-frame arrays (``keypoints`` (K, 3) f32,
 ``keypoint_visible`` (K,) bool, ``keypoint_contact`` (K,) f32, ``object_present`` bool,
-``center`` (3,) f32, plus ids). Every transform returns a new dict and leaves its input alone;
+``center`` (3,) f32, optional ``box`` (7,) f32, plus ids); the box (centre, size, yaw) moves with the
+points, so it stays the human's box in the sample's own frame. Every transform returns a new dict and leaves its input alone;
 random ones take an explicit ``np.random.Generator``.
 
 Training applies, in order: centring on the human box, object removal (p 0.5), left/right flip,
@@ -73,17 +74,27 @@ def _points(sample: Sample, keep: np.ndarray) -> Sample:
     return out
 
 
-def _moved(sample: Sample, coord: np.ndarray, keypoints: np.ndarray) -> Sample:
+def _moved(sample: Sample, coord: np.ndarray, keypoints: np.ndarray, box: np.ndarray | None = None) -> Sample:
     out = dict(sample)
     out["coord"] = coord.astype(np.float32)
     out["keypoints"] = keypoints.astype(np.float32)
+    if box is not None:
+        out["box"] = box.astype(np.float32)
     return out
 
 
+def _box(sample: Sample) -> np.ndarray | None:
+    """The sample's human box (centre, size, yaw) in its current frame, as float64; None without one."""
+    return np.asarray(sample["box"], dtype=np.float64).copy() if "box" in sample else None
+
+
 def center_on(sample: Sample, center: np.ndarray) -> Sample:
-    """Translate points and keypoints by ``-center`` (the human box centre) and record it."""
+    """Translate points, keypoints and box by ``-center`` (the human box centre) and record it."""
     c = np.asarray(center, dtype=np.float32).reshape(3)
-    out = _moved(sample, sample["coord"] - c, sample["keypoints"] - c)
+    box = _box(sample)
+    if box is not None:
+        box[:3] -= c
+    out = _moved(sample, sample["coord"] - c, sample["keypoints"] - c, box)
     out["center"] = c
     return out
 
@@ -123,7 +134,10 @@ def remove_object(sample: Sample, min_points: int = 1) -> Sample:
 def flip_y(sample: Sample) -> Sample:
     """Mirror y (the sensor's left/right): left and right SMPL parts and keypoints swap."""
     mirror = np.array([1.0, -1.0, 1.0], dtype=np.float32)
-    out = _moved(sample, sample["coord"] * mirror, (sample["keypoints"] * mirror)[KEYPOINT_FLIP])
+    box = _box(sample)
+    if box is not None:
+        box[1], box[6] = -box[1], -box[6]
+    out = _moved(sample, sample["coord"] * mirror, (sample["keypoints"] * mirror)[KEYPOINT_FLIP], box)
     out["part"] = PART_FLIP[sample["part"]]
     out["keypoint_visible"] = sample["keypoint_visible"][KEYPOINT_FLIP]
     out["keypoint_contact"] = sample["keypoint_contact"][KEYPOINT_FLIP]
@@ -131,16 +145,23 @@ def flip_y(sample: Sample) -> Sample:
 
 
 def rotate_z(sample: Sample, angle: float) -> Sample:
-    """Rotate points and keypoints by ``angle`` radians about the z axis through the origin."""
+    """Rotate points, keypoints and box by ``angle`` radians about the z axis through the origin."""
     c, s = np.cos(angle), np.sin(angle)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
-    return _moved(sample, sample["coord"] @ rot.T, sample["keypoints"] @ rot.T)
+    box = _box(sample)
+    if box is not None:
+        box[:3] = rot.astype(np.float64) @ box[:3]
+        box[6] = np.arctan2(np.sin(box[6] + angle), np.cos(box[6] + angle))
+    return _moved(sample, sample["coord"] @ rot.T, sample["keypoints"] @ rot.T, box)
 
 
 def scale(sample: Sample, factor: float) -> Sample:
-    """Scale points and keypoints about the origin."""
+    """Scale points, keypoints and box about the origin."""
     f = np.float32(factor)
-    return _moved(sample, sample["coord"] * f, sample["keypoints"] * f)
+    box = _box(sample)
+    if box is not None:
+        box[:6] *= float(f)
+    return _moved(sample, sample["coord"] * f, sample["keypoints"] * f, box)
 
 
 def jitter(sample: Sample, rng: np.random.Generator, sigma: float, clip: float) -> Sample:

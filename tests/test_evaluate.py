@@ -87,7 +87,7 @@ def test_mean_pose_averages_the_object_only_where_visible():
     assert mean.box[0, 0] == pytest.approx((1 + 2 + 2 * 3) / 4)
     assert mean.box[OBJECT_KEYPOINT, 0] == pytest.approx(1.5)
     # Placing back: a box turned by 90° carries the body-frame +x to the sensor's +y.
-    with_yaw, centre = mean.predict(np.array([[5.0, 0.0, 0.0, 1, 1, 1, np.pi / 2]]), np.array([[5.0, 0.0, 0.0]]))
+    with_yaw, centre = mean.predict(np.array([[0.0, 0.0, 0.0, 1, 1, 1, np.pi / 2]]))  # a centred box
     np.testing.assert_allclose(with_yaw[0, 0], [0.0, mean.box[0, 0], 0.0], atol=1e-6)
     np.testing.assert_allclose(centre[0, 0], [mean.box[0, 0], 0.0, 0.0], atol=1e-6)
 

@@ -153,3 +153,28 @@ def test_crop_to_box_keeps_what_lies_in_the_grown_rotated_box():
     assert len(crop_to_box(s, box, 1.0)["coord"]) > len(out["coord"])  # the margin grows the box
     far = np.array([50.0, 50.0, 50.0, 0.1, 0.1, 0.1, 0.0])
     assert crop_to_box(s, far, 0.0)["coord"] is s["coord"]  # nothing inside: the sample stays whole
+
+
+def _in_box_frame(points, box):
+    c, s = np.cos(box[6]), np.sin(box[6])
+    rel = np.asarray(points, np.float64) - box[:3]
+    return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], rel[:, 2]], 1)
+
+
+def test_the_box_moves_with_the_sample():
+    """Centring, rotation, scaling and flipping carry the human box along: keypoints seen from the box
+    stay where they were (scaled, or mirrored across the box's own y)."""
+    s = _sample()
+    s["box"] = np.array([10.3, 1.8, 0.9, 0.4, 0.6, 1.7, 2.5], np.float32)
+    before = _in_box_frame(s["keypoints"], s["box"])
+    moved = scale(rotate_z(center_on(s, s["box"][:3]), 1.9), 1.1)
+    assert np.allclose(moved["box"][:3], 0.0, atol=1e-5)  # centred on the box
+    assert -np.pi <= moved["box"][6] <= np.pi
+    np.testing.assert_allclose(_in_box_frame(moved["keypoints"], moved["box"]), 1.1 * before, atol=1e-4)
+    np.testing.assert_allclose(moved["box"][3:6], 1.1 * s["box"][3:6], rtol=1e-6)
+    aligned = rotate_z(center_on(s, s["box"][:3]), -float(s["box"][6]))
+    assert abs(aligned["box"][6]) < 1e-6  # turned into the box's heading: the person faces +x
+    flipped = flip_y(s)
+    mirrored = _in_box_frame(flipped["keypoints"], flipped["box"])[KEYPOINT_FLIP]
+    np.testing.assert_allclose(mirrored, before * [1.0, -1.0, 1.0], atol=1e-4)
+    assert "box" not in rotate_z(_sample(), 0.3)  # samples without a box stay without one
