@@ -16,9 +16,9 @@ TORCH_VERSION := 2.13.0
 RECIPE ?= recipes/pretrain_cpu.toml
 RUN ?= runs/pretrain
 DATA := data/pretrain
-TRAIN_FRAMES ?= 1200
-VAL_FRAMES ?= 160
-RENDER := $(VENV)/bin/hoilgen render --shard-size 200 --workers 2 --resume
+TRAIN_FRAMES ?= 8000
+VAL_FRAMES ?= 800
+RENDER := $(VENV)/bin/hoilgen render --shard-size 500 --workers 2 --resume
 DATA_SETS ?= --set 'data.train=["$(DATA)/train/mix", "$(DATA)/train/road"]' --set 'data.ratios=[1, 1]' \
 	--set 'data.val=["$(DATA)/val/mix", "$(DATA)/val/road"]'
 

@@ -158,9 +158,8 @@ class KeypointHeads(nn.Module):
         point_weights = weights[batch, :, position]  # (N, K): each point's weight in its sample's queries
         votes = self.vote_out(self.vote_point(feat)[:, None, :] + self.vote_query(queries)[batch])  # (N, K, 3)
         targets = coord.to(votes.dtype)[:, None, :] + votes
-        keypoints = queries.new_zeros(queries.shape[0], queries.shape[1], 3).index_add_(
-            0, batch, point_weights[..., None] * targets
-        )
+        weighted = (point_weights[..., None] * targets).float()  # summed in float32 under autocast too
+        keypoints = weighted.new_zeros(queries.shape[0], queries.shape[1], 3).index_add_(0, batch, weighted)
         return {
             "keypoints": keypoints,
             "keypoint_votes": votes,

@@ -80,11 +80,11 @@ def test_losses_are_named_weighted_and_switchable():
     batch = _batch()
     model = _model().train()
     terms = model.losses(model(batch), batch)
-    for name in ("seg", "contact", "coord", "keypoint_contact", "hoicl", "cppool", "total"):
+    for name in ("seg", "contact", "coord", "vote", "keypoint_contact", "hoicl", "cppool", "total"):
         assert name in terms and bool(torch.isfinite(terms[name])), name
     c = FAST_LOSS
     expected = (c.seg * terms["seg"] + c.contact * terms["contact"] + c.coord * terms["coord"]
-                + c.keypoint_contact * terms["keypoint_contact"] + c.hoicl * terms["hoicl"] + c.cppool * terms["cppool"])
+                + c.vote * terms["vote"] + c.keypoint_contact * terms["keypoint_contact"] + c.hoicl * terms["hoicl"] + c.cppool * terms["cppool"])
     torch.testing.assert_close(terms["total"], expected)
 
     ablated = _model(loss=LossConfig(hoicl=0.0, cppool=0.0, tsc_target_steps=20)).train()
