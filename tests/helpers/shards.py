@@ -5,7 +5,7 @@ sensor at the origin 1.8 m above the ground: only surface points facing the sens
 gets the ring of its nearest beam. An optional box held at the right hand is the object; points
 within 5 cm of the other body (box surface or hand capsules) are labelled contact, background
 ground points carry 255. Motion is smooth within a sequence (walk and arm swing), so consecutive
-frames look like a real render. Everything follows format v1, and ``validate_shard`` finds nothing.
+frames look like a real render. Everything follows the current shard format, and ``validate_shard`` finds nothing.
 """
 
 from __future__ import annotations
