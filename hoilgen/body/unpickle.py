@@ -76,29 +76,29 @@ class _Global:
         return f"{self.module}.{self.name}"
 
 
-class Stub:
+class StandIn:
     """An inert stand-in for an allowed class: keeps whatever state the pickle gives it."""
 
     state: Any = None
 
 
-class _SparseStub(Stub):
+class _SparseStandIn(StandIn):
     fmt = ""
 
 
-class _CscStub(_SparseStub):
+class _CscStandIn(_SparseStandIn):
     fmt = "csc"
 
 
-class _CsrStub(_SparseStub):
+class _CsrStandIn(_SparseStandIn):
     fmt = "csr"
 
 
-class _CooStub(_SparseStub):
+class _CooStandIn(_SparseStandIn):
     fmt = "coo"
 
 
-class _ChumpyStub(Stub):
+class _ChumpyStandIn(StandIn):
     pass
 
 
@@ -111,7 +111,7 @@ class _DtypeSpec:
         self.dtype: np.dtype | None = None
 
 
-_SPARSE_STUBS = {"csc": _CscStub, "csr": _CsrStub, "coo": _CooStub}
+_SPARSE_STAND_INS = {"csc": _CscStandIn, "csr": _CsrStandIn, "coo": _CooStandIn}
 
 
 def _describe(obj: Any) -> str:
@@ -159,7 +159,7 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
 
     ``source`` names the file in errors, ``what`` says what it is ("body-model file",
     "dataset file"). Subclasses add globals through ``extra_globals`` and handle BUILD on their
-    own stand-ins in :meth:`build_stub`.
+    own stand-ins in :meth:`build_stand_in`.
     """
 
     dispatch = dict(pickle._Unpickler.dispatch)
@@ -193,9 +193,9 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         key = (module, name)
         role = _GLOBALS.get(key) or self.extra_globals.get(key)
         if role is None and (module == "chumpy" or module.startswith("chumpy.")):
-            role = _ChumpyStub
+            role = _ChumpyStandIn
         if role is None and (module == "scipy.sparse" or module.startswith("scipy.sparse.")):
-            role = _SPARSE_STUBS.get(name.split("_")[0]) if name.endswith(("_matrix", "_array")) else None
+            role = _SPARSE_STAND_INS.get(name.split("_")[0]) if name.endswith(("_matrix", "_array")) else None
         if role is None:
             raise self.refuse(
                 f"the pickle asks for {module}.{name}, which is not allowed: a {self.what} may only hold {ALLOWED_KINDS}"
@@ -212,18 +212,18 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
             raise self.corrupt(f"the arguments of {func} are not a tuple")
         self.stack[-1] = call(self, *args)
 
-    def _new_stub(self, cls: Any, opcode: str) -> Stub:
-        if not (isinstance(cls, _Global) and isinstance(cls.role, type) and issubclass(cls.role, Stub)):
+    def _new_stand_in(self, cls: Any, opcode: str) -> StandIn:
+        if not (isinstance(cls, _Global) and isinstance(cls.role, type) and issubclass(cls.role, StandIn)):
             raise self.refuse(f"it applies {opcode} to {_describe(cls)}")
         return cls.role()
 
     def _load_newobj(self) -> None:
         self.stack.pop()  # the stand-ins take no arguments
-        self.stack[-1] = self._new_stub(self.stack[-1], "NEWOBJ")
+        self.stack[-1] = self._new_stand_in(self.stack[-1], "NEWOBJ")
 
     def _load_newobj_ex(self) -> None:
         del self.stack[-2:]
-        self.stack[-1] = self._new_stub(self.stack[-1], "NEWOBJ_EX")
+        self.stack[-1] = self._new_stand_in(self.stack[-1], "NEWOBJ_EX")
 
     def _load_inst(self) -> None:
         module = self.readline()[:-1].decode("ascii", "replace")
@@ -245,8 +245,8 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
     def _load_build(self) -> None:
         state = self.stack.pop()
         inst = self.stack[-1]
-        if isinstance(inst, Stub):
-            self.build_stub(inst, state)
+        if isinstance(inst, StandIn):
+            self.build_stand_in(inst, state)
         elif self._fresh.get(id(inst)) is inst:
             del self._fresh[id(inst)]
             if isinstance(inst, _DtypeSpec):
@@ -256,9 +256,9 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         else:
             raise self.refuse(f"it applies BUILD to {_describe(inst)}")
 
-    def build_stub(self, stub: Stub, state: Any) -> None:
+    def build_stand_in(self, stand_in: StandIn, state: Any) -> None:
         """BUILD on a stand-in: keep the state (subclasses read their own stand-ins here)."""
-        stub.state = state
+        stand_in.state = state
 
     def _target(self, allowed: tuple[type, ...], opcode: str) -> Any:
         target = self.stack[-1]
@@ -425,11 +425,11 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
             raise self.refuse("it calls _codecs.encode on something other than a byte string")
         return text.encode(encoding)
 
-    def _r_reconstructor(self, cls: Any, base: Any, state: Any) -> Stub:
+    def _r_reconstructor(self, cls: Any, base: Any, state: Any) -> StandIn:
         """``copyreg._reconstructor`` (protocol 0/1) restricted to the stand-ins."""
         if not (isinstance(base, _Global) and base.role == "object") or state is not None:
             raise self.refuse(f"it calls copyreg._reconstructor on {_describe(cls)}")
-        return self._new_stub(cls, "copyreg._reconstructor")
+        return self._new_stand_in(cls, "copyreg._reconstructor")
 
     _REDUCERS = {
         "reconstruct": _r_reconstruct, "dtype": _r_dtype, "scalar": _r_scalar, "frombuffer": _r_frombuffer,
@@ -445,9 +445,9 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         if key in done:
             return done[key]
         kind = type(obj)
-        if isinstance(obj, _SparseStub):
+        if isinstance(obj, _SparseStandIn):
             out: Any = self._sparse_from_state(obj, done)
-        elif isinstance(obj, _ChumpyStub):
+        elif isinstance(obj, _ChumpyStandIn):
             out = self._array_from_chumpy(obj, done)
         elif isinstance(obj, _DtypeSpec):
             out = self.dtype_of(obj)
@@ -472,33 +472,33 @@ class DataUnpickler(pickle._Unpickler):  # the pure-Python machine, so every opc
         """A value of no data type (a bare global, a stand-in of a subclass): refused."""
         raise self.refuse(f"the data holds {_describe(obj)} itself, which is not data")
 
-    def _state_dict(self, stub: Stub, what: str) -> dict:
-        state = stub.state
+    def _state_dict(self, stand_in: StandIn, what: str) -> dict:
+        state = stand_in.state
         if isinstance(state, tuple) and len(state) == 2 and isinstance(state[0], dict):
             state = state[0]  # (dict state, slot state)
         if not isinstance(state, dict):
             raise self.corrupt(f"a pickled {what} has no readable state")
         return state
 
-    def _sparse_from_state(self, stub: _SparseStub, done: dict[int, Any]) -> Any:
+    def _sparse_from_state(self, stand_in: _SparseStandIn, done: dict[int, Any]) -> Any:
         import scipy.sparse as sp  # scipy is only needed when a file holds sparse matrices
 
-        state = {k: self.materialise(v, done) for k, v in self._state_dict(stub, "sparse matrix").items()}
+        state = {k: self.materialise(v, done) for k, v in self._state_dict(stand_in, "sparse matrix").items()}
         try:
             shape = tuple(int(n) for n in state.get("_shape", state.get("shape")))
-            if stub.fmt == "coo":
+            if stand_in.fmt == "coo":
                 coords = state.get("coords") or (state["row"], state["col"])
                 rows, cols = (np.asarray(c) for c in coords)
                 return sp.coo_matrix((np.asarray(state["data"]), (rows, cols)), shape=shape)
-            build = sp.csc_matrix if stub.fmt == "csc" else sp.csr_matrix
+            build = sp.csc_matrix if stand_in.fmt == "csc" else sp.csr_matrix
             matrix = build((np.asarray(state["data"]), np.asarray(state["indices"]), np.asarray(state["indptr"])), shape=shape)
             matrix.check_format(full_check=True)  # indices in range: scipy's kernels do not check them
             return matrix
         except (KeyError, TypeError, ValueError) as exc:
-            raise self.corrupt(f"a pickled {stub.fmt} sparse matrix is malformed: {exc}") from None
+            raise self.corrupt(f"a pickled {stand_in.fmt} sparse matrix is malformed: {exc}") from None
 
-    def _array_from_chumpy(self, stub: _ChumpyStub, done: dict[int, Any]) -> np.ndarray:
-        state = self._state_dict(stub, "chumpy array")
+    def _array_from_chumpy(self, stand_in: _ChumpyStandIn, done: dict[int, Any]) -> np.ndarray:
+        state = self._state_dict(stand_in, "chumpy array")
         if "x" not in state:
             raise UserError(
                 f"{self.source}: the file holds a chumpy expression, not a plain chumpy array; "

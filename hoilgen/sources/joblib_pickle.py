@@ -31,7 +31,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from hoilgen.body.unpickle import DataUnpickler, Stub
+from hoilgen.body.unpickle import DataUnpickler, StandIn
 from hoilgen.errors import UserError
 
 MAX_INFLATED_BYTES = 2 << 30  # a compressed joblib file may inflate to at most this many bytes
@@ -71,7 +71,7 @@ class ArrayRef:
         return _native(array)
 
 
-class _ArrayWrapper(Stub):
+class _ArrayWrapper(StandIn):
     """Inert stand-in for ``NumpyArrayWrapper``; its BUILD reads the array that follows."""
 
 
@@ -93,11 +93,11 @@ class _Unpickler(DataUnpickler):
         self._handle = handle
         self._lazy = lazy
 
-    def build_stub(self, stub: Stub, state: Any) -> None:
-        if isinstance(stub, _ArrayWrapper):
+    def build_stand_in(self, stand_in: StandIn, state: Any) -> None:
+        if isinstance(stand_in, _ArrayWrapper):
             self.stack[-1] = self._read_array(state)
         else:
-            super().build_stub(stub, state)
+            super().build_stand_in(stand_in, state)
 
     def materialise_other(self, obj: Any) -> Any:
         return obj if isinstance(obj, ArrayRef) else super().materialise_other(obj)
