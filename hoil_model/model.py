@@ -2,7 +2,8 @@
 
 ``HOIL(config, in_channels)(batch)`` takes a collated flat point batch (``coord``, ``grid_coord``,
 ``feat``, ``offset``; labels optional) and returns ``seg_logits`` (N, 26), ``contact_logits`` (N,),
-``embedding`` (N, D) unit-norm, ``keypoints`` (B, K, 3), ``keypoint_contact_logits`` (B, K) and
+``embedding`` (N, D) unit-norm, ``keypoints`` (B, K, 3), ``keypoint_votes`` (N, K, 3) (each point's
+offset to each keypoint, see :class:`hoil_model.heads.KeypointHeads`), ``keypoint_contact_logits`` (B, K) and
 ``cppool`` (one dict per encoder pooling: ``part_logits``, ``contact_logits`` on that pooling's
 input points, plus their ``part``/``contact`` labels propagated from level 0 when the batch has
 labels). ``model.losses(outputs, batch)`` is the pre-training objective of
