@@ -32,6 +32,7 @@ from hoil_model.evaluate import clean_json, evaluate_checkpoint
 from hoil_model.recipe import load_recipe
 from hoil_model.train import pretrain
 from hoilgen.errors import UserError
+from hoilgen.output_file import check_writable, write_text
 
 METRICS = ("mpjpe_mm", "pck3", "pck5", "wrists_mm", "ankles_mm", "object_mm", "seg_miou",
            "baseline_mpjpe_mm", "baseline_pck3", "baseline_pck5", "ratio_to_floor")
@@ -105,33 +106,6 @@ def read_eval(path: Path) -> dict[str, Any]:
     return result
 
 
-def check_writable(path: Path) -> None:
-    """``UserError`` when ``path`` is a folder or lies below a file (checked before any work)."""
-    if path.is_dir():
-        raise UserError(f"{path} is a folder; expected a file to write")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UserError(f"cannot write {path}: {parent} is not a folder")
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename; ``UserError`` when it cannot."""
-    path = Path(path)
-    check_writable(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise UserError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
-
-
 def run_one(recipe: str | Path, overrides: Sequence[str], folder: Path, val: Sequence[str],
             progress: bool = False) -> dict[str, Any]:
     """Train (or continue) and evaluate one run in ``folder``; skipped when its ``eval.json`` is final."""
@@ -145,7 +119,7 @@ def run_one(recipe: str | Path, overrides: Sequence[str], folder: Path, val: Seq
     pretrain(loaded, folder, resume=True, progress=progress)
     result = evaluate_checkpoint(folder / "checkpoints" / "last.pt", list(val))
     result["wall_s"] = round(time.perf_counter() - start, 1)
-    write_atomic(eval_path, json.dumps(clean_json(result), indent=2) + "\n")
+    write_text(eval_path, json.dumps(clean_json(result), indent=2) + "\n")
     return {**clean_json(result), "status": "trained"}
 
 
@@ -209,8 +183,8 @@ def run_ablation(plan: Scale, variants: Sequence[Variant], seeds: Sequence[int],
             result = run_one(plan.recipe, run_overrides(plan, v, seed, extra), folder, plan.val, progress)
             results.setdefault(v.name, {})[seed] = result
             doc = collect(plan, variants, seeds, results, extra)
-            write_atomic(json_out, json.dumps(doc, indent=2) + "\n")
-            write_atomic(md_out, ablation_markdown(doc))
+            write_text(json_out, json.dumps(doc, indent=2) + "\n")
+            write_text(md_out, ablation_markdown(doc))
             if on_run is not None:
                 on_run(v.name, seed, result)
     return doc

@@ -8,13 +8,14 @@ from pathlib import Path
 import typer
 
 from hoil_model import build_model, load_recipe
-from hoil_model.ablate import run_ablation, scale as pick_scale, select_variants, write_atomic
+from hoil_model.ablate import run_ablation, scale as pick_scale, select_variants
 from hoil_model.ablation_report import ablation_markdown, load_ablations
 from hoil_model.evaluate import clean_json, evaluate_checkpoint, show_frame
 from hoil_model.finetune import finetune
 from hoil_model.train import pretrain
 from hoilgen import console
 from hoilgen.errors import UserError
+from hoilgen.output_file import check_writable, write_text
 
 app = console.make_app("hoil", "Train and evaluate the HOIL 3D human pose model on hoilgen shards.")
 
@@ -100,7 +101,7 @@ def ablate_command(
 ) -> None:
     """The paper's ablation tables (2, 3, 4): every variant x seed trained, evaluated, reported beside the paper."""
     if report_only:
-        write_atomic(md_out, ablation_markdown(load_ablations(json_out)))
+        write_text(md_out, ablation_markdown(load_ablations(json_out)))
         print(f"report:      {md_out}")
         return
     plan, chosen = pick_scale(scale), select_variants(variants)
@@ -119,6 +120,12 @@ refine_app = console.make_app("refine", "Contact-based temporal refinement (CTRe
 app.add_typer(refine_app, name="refine")
 
 
+def _write_json(path: Path, value: object) -> None:
+    """``--json``: the figures as strict JSON (NaN as null), written whole."""
+    written = write_text(path, json.dumps(clean_json(value), indent=2) + "\n")
+    print(f"json:        {written}")
+
+
 @refine_app.command("table")
 def refine_table_command(
     recipe: Path = typer.Option(..., "--recipe", help="refine recipe, e.g. recipes/refine_synthetic.toml"),
@@ -127,15 +134,15 @@ def refine_table_command(
     """Table S1: no refinement, Gaussian, Savitzky-Golay, One-Euro (tuned on val) and CTRefine on test."""
     from hoil_model.refine_table import load_refine_recipe, refine_table
 
+    if json_out is not None:
+        check_writable(json_out)
     rows = refine_table(load_refine_recipe(recipe))
     print(f"{'method':<16} {'MPJPE mm':>9} {'PCK-3':>7} {'PCK-5':>7}  parameters")
     for row in rows:
         params = ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in row["params"].items())
         print(f"{row['method']:<16} {row['mpjpe_mm']:>9.1f} {row['pck3']:>7.1f} {row['pck5']:>7.1f}  {params}")
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(clean_json(rows), indent=2) + "\n")
-        print(f"json:        {json_out}")
+        _write_json(json_out, rows)
 
 
 @app.command("evaluate")
@@ -146,15 +153,15 @@ def evaluate_command(
     batch_size: int | None = typer.Option(None, "--batch-size", min=1, help="default: the recipe's data.batch_size"),
 ) -> None:
     """MPJPE, PCK-3/5 (per joint too) beside the mean-pose floors; segmentation and contact scores."""
+    if json_out is not None:
+        check_writable(json_out)
     result = evaluate_checkpoint(checkpoint, data, batch_size)
     _print_pose(result, "evaluation")
     print(f"per joint:   " + ", ".join(f"{k} {v:.0f}" for k, v in result["per_joint_mm"].items()))
     print(f"segmentation mIoU {result['seg_miou']:.1f} %, point contact F1 {result['contact_f1']:.1f} %, "
           f"keypoint contact F1 {result['keypoint_contact_f1']:.1f} %")
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(clean_json(result), indent=2) + "\n")
-        print(f"json:        {json_out}")
+        _write_json(json_out, result)
 
 
 @app.command("show")

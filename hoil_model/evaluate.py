@@ -35,6 +35,7 @@ from hoil_model.finetune_model import build_network
 from hoil_model.plots import plot_skeletons
 from hoil_model.recipe import parse_recipe
 from hoilgen.errors import UserError
+from hoilgen.output_file import check_writable
 from hoilgen.shards import CONTACT_UNDEFINED, KEYPOINT_JOINTS, KEYPOINTS, OBJECT_KEYPOINT, open_shard
 
 N_CLASSES = 26
@@ -240,6 +241,7 @@ def evaluate_checkpoint(path: str | Path, entries: Sequence[str], batch_size: in
 
 def show_frame(path: str | Path, shard: str | Path, frame: int, png: str | Path) -> dict[str, float]:
     """Draw frame ``frame`` of ``shard``: points, true and predicted skeleton (:func:`plots.plot_skeletons`)."""
+    check_writable(png)
     state = load_checkpoint(path)
     model, recipe = model_from_checkpoint(state)
     dataset = eval_dataset([str(shard)], recipe.data)

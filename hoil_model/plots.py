@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 
 from hoil_model.losses import restrict_tree  # noqa: E402
 from hoilgen.shards import KEYPOINT_JOINTS, OBJECT_KEYPOINT  # noqa: E402
+from hoilgen.output_file import written_whole  # noqa: E402
 from hoilgen.skeleton import SMPL_PARENTS  # noqa: E402
 
 BONES = restrict_tree(SMPL_PARENTS, KEYPOINT_JOINTS).numpy()
@@ -68,7 +69,8 @@ def plot_curves(metrics: Path, png: Path) -> None:
     ax.set_title("validation MPJPE")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    with written_whole(png, overwrite=True) as partial:
+        fig.savefig(partial, dpi=100, format="png")
     plt.close(fig)
 
 
@@ -107,5 +109,6 @@ def plot_skeletons(png: Path, points: np.ndarray, part: np.ndarray, true: np.nda
     axes[0].legend(loc="upper right", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    with written_whole(png, overwrite=True) as partial:
+        fig.savefig(partial, dpi=110, format="png")
     plt.close(fig)

@@ -16,6 +16,7 @@ import zarr
 
 from hoilgen import storage
 from hoilgen.errors import UserError
+from hoilgen.output_file import written_whole
 from hoilgen.palette import colours_of
 from hoilgen.shards import (
     CLASSES, CONTACT_UNDEFINED, KEYPOINTS, OBJECT_CLASS, PART_UNDEFINED, Shard, open_shard, sequence_names,
@@ -288,15 +289,8 @@ def export_ply(path: str | os.PathLike[str], index: int, out: str | os.PathLike[
         "property uchar red\nproperty uchar green\nproperty uchar blue\n"
         "property uchar part\nproperty uchar contact\nend_header\n"
     )
-    partial = out.with_name(f".{out.name}.partial")
-    try:
-        with open(partial, "wb") as fh:
-            fh.write(header.encode("ascii"))
-            fh.write(vertex.tobytes())
-        os.replace(partial, out)
-    except OSError as exc:
-        partial.unlink(missing_ok=True)
-        raise UserError(f"cannot write {out}: {exc.strerror or exc}") from None
+    with written_whole(out, overwrite=overwrite) as partial:
+        partial.write_bytes(header.encode("ascii") + vertex.tobytes())
     return out
 
 

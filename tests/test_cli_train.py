@@ -148,3 +148,25 @@ def test_a_blown_up_run_stops_with_one_line_and_exit_2(run, tmp_path, capsys):
     assert code == 2 and len(lines) == 1
     assert "is nan at step 2; the last good state (step 1) is saved in" in lines[0]
     assert (tmp_path / "nan" / "checkpoints" / "last.pt").is_file()
+
+
+@pytest.mark.parametrize("kind", ["a folder", "below a file", "a missing folder"])
+def test_unwritable_outputs_are_one_error_line_and_leave_nothing(run, tmp_path, capsys, kind):
+    """``evaluate --json`` and ``show --png`` to a path that cannot be a file: one line, exit 2, nothing written."""
+    out, _, val = run
+    (tmp_path / "file").write_text("x")
+    bad = {"a folder": tmp_path, "below a file": tmp_path / "file" / "e.json",
+           "a missing folder": tmp_path / "nowhere" / "e.png"}[kind]
+    before = sorted(tmp_path.rglob("*"))
+    for argv in (["evaluate", "--checkpoint", out / "checkpoints" / "last.pt", "--data", val, "--json", bad],
+                 ["show", "--checkpoint", out / "checkpoints" / "last.pt", "--data", val / "shard-00000.zarr",
+                  "--png", bad]):
+        code, _, stderr = _run(argv, capsys)
+        if kind == "a missing folder" and argv[0] == "evaluate":  # --json makes its folders
+            assert code == 0 and bad.is_file()
+            bad.unlink()
+            bad.parent.rmdir()
+            continue
+        assert code == 2 and stderr.startswith("hoil: error:") and stderr.count("\n") == 1, stderr
+        assert "Traceback" not in stderr and str(bad) in stderr
+    assert sorted(tmp_path.rglob("*")) == before

@@ -30,7 +30,7 @@ from hoilgen.palette import colours_of
 from hoilgen.shards import KEYPOINT_JOINTS, OBJECT_CLASS
 from hoilgen.viewers import shapes
 from hoilgen.viewers.optional import require
-from hoilgen.viewers.output_file import written_whole
+from hoilgen.output_file import written_whole
 from hoilgen.viewers.sequence import SequenceFrames
 
 POINT_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1"),

@@ -22,7 +22,7 @@ from hoilgen import console
 from hoilgen.errors import UserError
 from hoilgen.viewers import rerun_log
 from hoilgen.viewers.optional import require
-from hoilgen.viewers.output_file import written_whole
+from hoilgen.output_file import written_whole
 from hoilgen.viewers.sequence import SequenceFrames
 
 HOST = "127.0.0.1"
