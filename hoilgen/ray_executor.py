@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import signal
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -88,7 +90,10 @@ def run_on_ray(
     finished: list[int],
 ) -> list[render.ShardStats]:
     """Render ``tasks`` as Ray tasks; the position of each one done is appended to ``finished`` as it
-    finishes. However this ends (error, signal), the tasks still running are cancelled."""
+    finishes. However this ends (error, signal), the tasks still running are cancelled. A cluster this call
+    started is shut down, and the SIGTERM handler ``ray.init`` installs (and ``ray.shutdown`` leaves) is put
+    back, so the process's own signal handling (and forked children's) is as it was."""
+    sigterm = signal.getsignal(signal.SIGTERM)
     started = connect(address)
     pending: list[Any] = []
     try:
@@ -121,6 +126,8 @@ def run_on_ray(
             ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGTERM, sigterm)
 
 
 @contextlib.contextmanager

@@ -19,9 +19,23 @@ from hoilgen.workers import run_render  # noqa: E402
 
 @pytest.fixture(scope="module")
 def cluster():
+    sigterm = signal.getsignal(signal.SIGTERM)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
+    signal.signal(signal.SIGTERM, sigterm)  # ray.shutdown leaves ray.init's handler: later forks would keep it
+
+
+@pytest.mark.slow
+def test_a_render_that_starts_its_own_cluster_gives_back_the_sigterm_handler(tmp_path):
+    """ray.init installs a SIGTERM handler that ray.shutdown leaves; a forked pool terminated later then
+    hangs. run_render with the Ray executor puts the process's handler back."""
+    assert not ray.is_initialized()
+    before = signal.getsignal(signal.SIGTERM)
+    run_render(RenderConfig(dataset="road", frames=2, shard_size=2, seed=1),
+               RunOptions(out=tmp_path / "road", executor="ray"))
+    assert not ray.is_initialized() and signal.getsignal(signal.SIGTERM) is before
+    assert (tmp_path / "road" / "shard-00000.zarr").is_dir()
 
 
 def _config(frames, shard_size):

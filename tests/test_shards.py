@@ -182,8 +182,13 @@ def test_shards_can_be_read_from_forked_worker_processes(tmp_path):
     path = write_shard(tmp_path / "s.zarr", 12)
     shard = open_shard(path)
     expected = [float(shard.frame(i)["xyz"].sum()) for i in range(12)]
-    with multiprocessing.get_context("fork").Pool(2) as pool:
-        assert pool.map(_frame_sum, [(path, i) for i in range(12)]) == expected
+    pool = multiprocessing.get_context("fork").Pool(2)
+    try:
+        sums = pool.map(_frame_sum, [(path, i) for i in range(12)])
+    finally:  # close + join lets the workers exit on their own; Pool.__exit__'s SIGTERM can meet a handler
+        pool.close()  # that an earlier in-process test (Ray) left in this process, and hang
+        pool.join()
+    assert sums == expected
 
 
 def test_records_own_their_arrays(tmp_path):
