@@ -20,12 +20,14 @@ from hoilgen.errors import Skip
 from hoilgen.frame import Frame, ObjectTemplate
 from hoilgen.occluders import Occluder
 from hoilgen.placement import Box, Plane, SequencePlacement
+from hoilgen.ray_reach import reachable_faces
 from hoilgen.plan import RenderConfig
 from hoilgen.reflectivity import SceneReflectivity
 from hoilgen.sources.base import SequenceRef
 
 # Hit kinds (not the shard's classes: a human hit takes its face's part, see hoilgen.labels).
 HIT_HUMAN, HIT_OBJECT, HIT_BACKGROUND, HIT_MISS = 0, 1, 2, -1
+VIEW_MARGIN_DEG = 1.0  # background boxes this close to the rays' window stay in the scene (see box_in_view)
 
 
 def intersect_plane(origins: np.ndarray, directions: np.ndarray, plane: Plane) -> np.ndarray:
@@ -58,6 +60,7 @@ def intersect_box(origins: np.ndarray, directions: np.ndarray, box: Box) -> np.n
 
 def intersect_background(origins: np.ndarray, directions: np.ndarray, ground: Plane, boxes: tuple[Box, ...]) -> np.ndarray:
     """Ray parameter of the first background hit (N,): ground plane or any box; ``inf`` on a miss."""
+    origins, directions = np.asarray(origins, np.float64), np.asarray(directions, np.float64)
     t = intersect_plane(origins, directions, ground)
     for box in boxes:
         t = np.minimum(t, intersect_box(origins, directions, box))
@@ -247,6 +250,9 @@ def frame_scene(
     if len(rays) == 0:
         raise Skip("outside_fov")
     ground, boxes = _background_in_sensor_frame(placement, sensor_pose, context.occluders)
+    materials = ("wall",) * len(placement.boxes) + tuple(o.material for o in context.occluders)
+    seen = [n for n, box in enumerate(boxes) if box_in_view(box, sensor, window)]
+    boxes, materials = tuple(boxes[n] for n in seen), tuple(materials[n] for n in seen)
     heights = sensor.origin_offsets_m
     faces = posed.model.faces
     return Scene(
@@ -257,18 +263,27 @@ def frame_scene(
         human_cast=visible_faces(surface_v, faces, heights) if posed.closed else np.arange(len(faces)),
         object_cast=None if obj_v is None else (
             visible_faces(obj_v, obj_f, heights) if template_closed else np.arange(len(obj_f))),
-        box_materials=("wall",) * len(placement.boxes) + tuple(o.material for o in context.occluders),
+        box_materials=materials,
         human_face_parts=posed.model.face_parts,
     )
 
 
 def first_hits(scene: Scene, backend: str) -> FirstHits:
-    """First hit of every ray: the mesh scene (a BVH over human and object) or the analytic background."""
+    """First hit of every ray: the mesh scene (a BVH over the human's and the object's faces the rays can
+    reach, :mod:`hoilgen.ray_reach`) or the analytic background."""
     rays = scene.rays
-    meshes = scene.cast_meshes
+    human_cast = reachable_faces(scene.human_surface, scene.human_faces, scene.human_cast, rays.origins,
+                                 rays.directions, rays.ring)
+    meshes = [(scene.human_surface, scene.human_faces[human_cast])]
+    casts = [human_cast]
+    if scene.object_vertices is not None:
+        object_cast = reachable_faces(scene.object_vertices, scene.object_faces, scene.object_cast,
+                                      rays.origins, rays.directions, rays.ring)
+        meshes.append((scene.object_vertices, scene.object_faces[object_cast]))
+        casts.append(object_cast)
     hits = raycast.build_scene(meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
     face = np.full(len(hits.face), -1, dtype=np.int64)
-    for g, cast in enumerate((scene.human_cast, scene.object_cast)[: len(meshes)]):
+    for g, cast in enumerate(casts):
         on = hits.geometry == g
         face[on] = cast[hits.face[on]]  # back to the whole mesh's face numbers
     background_t = intersect_background(rays.origins, rays.directions, scene.ground, scene.boxes)
@@ -309,6 +324,22 @@ def _in_vertical_fov(vertices: np.ndarray, sensor: sensors.Sensor) -> bool:
         hi_el = max(hi_el, math.degrees(math.atan(float(slope.max()))))
     beams = sensor.elevations_deg
     return bool(np.any((beams >= lo_el) & (beams <= hi_el)))
+
+
+def box_in_view(box: Box, sensor: sensors.Sensor, window: sensors.AngularWindow,
+                margin_deg: float = VIEW_MARGIN_DEG) -> bool:
+    """Whether any direction into ``box`` (sensor frame) lies within ``margin_deg`` of ``window``: a box
+    outside it cannot meet a ray of the window, nor a beam footprint around one (footprints spread by
+    milliradians), so the scene leaves it out."""
+    corners = box.centre + (np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * box.half) @ box.rotation.T
+    seen = sensors.angular_window(corners, sensor, margin_deg=margin_deg)
+    if seen.elevation_max_deg < window.elevation_min_deg or seen.elevation_min_deg > window.elevation_max_deg:
+        return False
+    if seen.azimuth_span_deg >= 360.0 or window.azimuth_span_deg >= 360.0:
+        return True
+    ahead = math.fmod(seen.azimuth_start_deg - window.azimuth_start_deg + 720.0, 360.0)
+    behind = math.fmod(window.azimuth_start_deg - seen.azimuth_start_deg + 720.0, 360.0)
+    return ahead <= window.azimuth_span_deg or behind <= seen.azimuth_span_deg
 
 
 def _background_in_sensor_frame(placement: SequencePlacement, sensor_pose: np.ndarray, occluders: tuple[Occluder, ...]
