@@ -328,18 +328,23 @@ def _in_vertical_fov(vertices: np.ndarray, sensor: sensors.Sensor) -> bool:
 
 def box_in_view(box: Box, sensor: sensors.Sensor, window: sensors.AngularWindow,
                 margin_deg: float = VIEW_MARGIN_DEG) -> bool:
-    """Whether any direction into ``box`` (sensor frame) lies within ``margin_deg`` of ``window``: a box
+    """Whether any direction into ``box`` (sensor frame) may lie within ``margin_deg`` of ``window``: a box
     outside it cannot meet a ray of the window, nor a beam footprint around one (footprints spread by
-    milliradians), so the scene leaves it out."""
-    corners = box.centre + (np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * box.half) @ box.rotation.T
-    seen = sensors.angular_window(corners, sensor, margin_deg=margin_deg)
-    if seen.elevation_max_deg < window.elevation_min_deg or seen.elevation_min_deg > window.elevation_max_deg:
+    milliradians), so the scene leaves it out. Judged on the box's bounding sphere, from every beam origin."""
+    radius = float(np.sqrt(box.half @ box.half))
+    x, y, z = (float(c) for c in box.centre)
+    across = math.hypot(x, y)
+    if across <= radius or window.azimuth_span_deg >= 360.0:
+        return True  # the sphere surrounds the rotation axis, or every azimuth is cast
+    spread = math.degrees(math.asin(radius / across)) + margin_deg  # the sphere's angular radius, at most
+    azimuth = math.degrees(math.atan2(y, x))
+    offset = math.fmod(azimuth - window.azimuth_start_deg + 720.0, 360.0)  # from the window's start
+    if spread < offset - window.azimuth_span_deg and spread < 360.0 - offset:
         return False
-    if seen.azimuth_span_deg >= 360.0 or window.azimuth_span_deg >= 360.0:
-        return True
-    ahead = math.fmod(seen.azimuth_start_deg - window.azimuth_start_deg + 720.0, 360.0)
-    behind = math.fmod(window.azimuth_start_deg - seen.azimuth_start_deg + 720.0, 360.0)
-    return ahead <= window.azimuth_span_deg or behind <= seen.azimuth_span_deg
+    heights = sensor.origin_offsets_m  # the centre's elevation falls as the origin rises
+    lowest = math.degrees(math.atan2(z - float(heights.max()), across))
+    highest = math.degrees(math.atan2(z - float(heights.min()), across))
+    return highest + spread >= window.elevation_min_deg and lowest - spread <= window.elevation_max_deg
 
 
 def _background_in_sensor_frame(placement: SequencePlacement, sensor_pose: np.ndarray, occluders: tuple[Occluder, ...]
