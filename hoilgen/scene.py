@@ -315,13 +315,14 @@ def lifted_to_world(frame: Frame, placement: SequencePlacement) -> np.ndarray:
 
 
 def _in_vertical_fov(vertices: np.ndarray, sensor: sensors.Sensor) -> bool:
-    """Whether any beam's elevation falls inside the human's elevation span (sensor frame)."""
-    r = np.hypot(vertices[:, 0], vertices[:, 1])
-    lo_el, hi_el = math.inf, -math.inf
-    for offset in np.unique(sensor.origin_offsets_m):
-        slope = (vertices[:, 2] - offset) / np.maximum(r, 1e-12)  # elevation grows with z / r
-        lo_el = min(lo_el, math.degrees(math.atan(float(slope.min()))))
-        hi_el = max(hi_el, math.degrees(math.atan(float(slope.max()))))
+    """Whether any beam's elevation falls inside the human's elevation span (sensor frame), seen from every
+    beam origin. A vertex's slope ``(z - h) / r`` falls as the origin height ``h`` rises, so the span over
+    all origins is that of the lowest origin at the top and the highest at the bottom: two heights decide."""
+    x, y, z = (np.ascontiguousarray(vertices[:, k]) for k in range(3))
+    r = np.maximum(np.sqrt(x * x + y * y), 1e-12)
+    offsets = sensor.origin_offsets_m
+    lo_el = math.degrees(math.atan(float(((z - float(offsets.max())) / r).min())))
+    hi_el = math.degrees(math.atan(float(((z - float(offsets.min())) / r).max())))
     beams = sensor.elevations_deg
     return bool(np.any((beams >= lo_el) & (beams <= hi_el)))
 
