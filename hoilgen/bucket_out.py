@@ -6,8 +6,8 @@ A shard there is visible only once published (its root ``zarr.json`` copied last
 (``.shard-NNNNN.zarr.PID-TOKEN.partial``) and shards whose publish was cut short (no root
 ``zarr.json``). ``--resume`` and ``--overwrite`` remove the last two and keep or replace the first, as
 in a local folder; anything else under a shard's name is refused before anything is deleted. Object
-stores have no locks: parts of one render (``--part K/N``) write disjoint shards, but two renders of the
-same shards into one prefix are not detected.
+stores have no locks: a render holds a lease object under the prefix instead (:mod:`hoilgen.bucket_lock`),
+so two renders of the same shards into one prefix are refused as in a local folder.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ this render's settings, removes partial ones, and renders the rest: the result i
 uninterrupted run gives. Workers are ``spawn``-ed processes (Open3D hangs across ``fork``), or,
 with ``--executor ray``, Ray tasks (:mod:`hoilgen.ray_executor`); either way a shard's bytes depend
 only on the configuration and its index. ``--out`` may be an object-store URL: the same rules over a
-bucket prefix (:mod:`hoilgen.bucket_out`), without the locks.
+bucket prefix (:mod:`hoilgen.bucket_out`), leases instead of locks (:mod:`hoilgen.bucket_lock`).
 
 The output folder:
 
@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from hoilgen import __version__, bucket_out, raycast, render, storage
+from hoilgen.bucket_lock import BucketLease
 from hoilgen.errors import Interrupted, UserError
 from hoilgen.plan import RenderConfig, RunOptions, ShardPlan, open_sensor, open_source, plan_shards
 from hoilgen.sensors import Sensor
@@ -140,7 +141,7 @@ def run_render(
         out = _prepare_out(out)
         if options.executor == "ray":
             out = out.resolve()  # Ray workers need not share this process's working directory
-    with _render_lock(out, k, n) if bucket is None else contextlib.nullcontext(_Locks([])) as lock:
+    with _render_lock(out, k, n) if bucket is None else _bucket_lease(bucket, k, n) as lock:
         shards = (_claim_leftovers(out, k, n, options) if bucket is None
                   else bucket_out.claim_leftovers(bucket, k, n, options))
         kept = _keep_complete(out, mine, generators) if options.resume else set()
@@ -248,6 +249,14 @@ class _Locks:
 
 def _inherit_locks(handles: tuple[Any, ...]) -> _Locks:
     return _Locks([h.detach() for h in handles])
+
+
+@contextlib.contextmanager
+def _bucket_lease(bucket: storage.Bucket, k: int, n: int) -> Iterator[_Locks]:
+    """Hold part ``k/n``'s lease on an object-store prefix (:mod:`hoilgen.bucket_lock`) for the block; no
+    file locks for workers to inherit."""
+    with BucketLease(bucket, k, n):
+        yield _Locks([])
 
 
 @contextlib.contextmanager
