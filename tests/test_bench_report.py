@@ -17,13 +17,27 @@ RENDER = {
     "end_to_end_fps_wall": {"workers_1": {"40_frames": 20.5}, "workers_2": {"40_frames": 30.1}},
     "rss_mb_1_worker_render": {"at_deciles": [100.0 + i for i in range(11)], "peak_second_quarter": 104.0,
                                "peak_last_quarter": 110.0},
+    "first_hits_contact_fps": {"1_process": 45.0, "2_processes": 80.0},
+    "like_for_like": {"frames_per_s": {"workers_1": 69.0, "workers_2": 81.0},
+                      "end_to_end_fps_wall": {"workers_1": {"500_frames": 50.0, "1000_frames": 60.0},
+                                              "workers_2": {"500_frames": 58.0, "1000_frames": 75.0}},
+                      "rays_per_frame": {"min": 3000, "median": 4141, "max": 5000}},
     "targets": {"fps_2_workers_marginal": {"target": 60, "measured": 77.0, "judged_on": "marginal", "met": True}},
 }
+STAGES = {
+    name: {"frames": 40, "written": 38, "sum_of_stage_means_ms": total, "render_shard_ms_per_frame": 20.0,
+           "render_shard_frames_per_s": 50.0, "profile_over_render_shard": total / 20.0,
+           "stages_ms": {"posing": {"median": 2.0, "p90": 3.0, "mean": 2.5}, "scan": {"median": 9.0, "p90": 12.5, "mean": 9.5}},
+           "parts_ms": {"lbs": {"median": 1.0, "p90": 1.5, "mean": 1.25}, "cast": {"median": 7.0, "p90": 8.0, "mean": 7.5}},
+           "parts_of": {"posing": ["lbs"], "scan": ["cast"]}}
+    for name, total in (("like_for_like", 12.0), ("default", 19.0))
+} | {"measure": "ms per frame"}
 FULL = {
     "machine": {"platform": "Linux-x", "python": "3.12.1", "cpus": 2, "started": "2026-12-18T12:00:00"},
     "command": "python -m tests.bench --quick --out bench.json", "quick": True,
     "benchmarks": {
         "render": RENDER,
+        "render_stages": STAGES,
         "procedural": {"profiles": {"road": {"render_fps": 50.0, "contact": {"share": 0.1}},
                                     "behave": {"render_fps": 40.0, "contact": {"share": 0.3}}}},
         "realism": {"published": {"standing_knee_deg": "0-5"},
@@ -45,9 +59,21 @@ def test_every_section_with_its_command_and_figures(tmp_path):
     text = report_markdown(FULL, draw_all(FULL, tmp_path))
     assert text.startswith("# hoil benchmark report (quick run)")
     assert "| end-to-end `hoilgen render`, frames/s (marginal) | 41.5 | 77 |" in text
-    assert "| floor (scene build + cast + contact), frames/s | 60 | 110 |" in text
+    assert "| floor (BVH build of the posed meshes + cast), frames/s | 60 | 110 |" in text
+    assert "| first hits + contact (the floor before issue 13), frames/s | 45 | 80 |" in text
+    assert "| like-for-like with DAPT (its sensor, human only), frames/s (marginal) | 69 | 81 |" in text
+    assert text.index("like-for-like, frames/s (wall clock, 500 frames) | 50 | 58 |") < text.index(
+        "like-for-like, frames/s (wall clock, 1000 frames) | 60 | 75 |")
+    assert "| rays per frame, like-for-like | 3,000 | 4,141 | 5,000 |" in text
     assert "| render / floor | 0.692 | 0.7 |" in text and "| straightforward trimesh pipeline, frames/s | 0.8 |  |" in text
     assert "| points per frame | 300 | 700 | 1,100 |" in text
+    assert "## Render time per stage" in text and "`python -m tests.bench --only render_stages --quick`" in text
+    assert ("| stage | like_for_like median | like_for_like p90 | like_for_like mean | default median | default p90 "
+            "| default mean |") in text
+    assert "| scan | 9 | 12.5 | 9.5 | 9 | 12.5 | 9.5 |" in text and "| · cast | 7 | 8 | 7.5 | 7 | 8 | 7.5 |" in text
+    assert text.index("| posing |") < text.index("| · lbs |") < text.index("| scan |") < text.index("| · cast |")
+    assert "| sum of stage means |  |  | 12 |  |  | 19 |" in text
+    assert "- default: 40 frames (38 written), stages sum to 19 ms per frame beside 20 ms" in text and "0.95x" in text
     assert "`python -m tests.bench --only render --quick`" in text
     assert "| contact.share | 0.3 | 0.1 |" in text or "| contact.share | 0.1 | 0.3 |" in text
     assert "| standing_knee_deg | 2.5 | 0-5 |" in text
@@ -67,7 +93,7 @@ def test_missing_sections_and_figures_are_skipped(tmp_path):
     text = report_markdown(partial, plots)
     assert "## Render throughput" in text and "## Per profile" not in text and "quick run" not in text
     assert "Not measured: no CUDA." in text and "## Model forward" not in text
-    assert "floor (scene" not in text and "| straightforward trimesh pipeline, frames/s | 0.5 |  |" in text
+    assert "floor (BVH" not in text and "Render time per stage" not in text and "| straightforward trimesh pipeline, frames/s | 0.5 |  |" in text
     assert "bench.json holds no benchmark results" in report_markdown({"benchmarks": {}})
     assert "# hoil benchmark report" in report_markdown({})
 

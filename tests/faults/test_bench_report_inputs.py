@@ -15,6 +15,8 @@ BROKEN = [
     b'{"benchmarks": []}',
     b'{"benchmarks": {"render": {"frames_per_s": {"workers_1": "fast", "workers_2": 2}, '
     b'"floor_frames_per_s": {"workers_1": 1, "workers_2": 2}}}}',
+    b'{"benchmarks": {"render_stages": {"default": {"stages_ms": {"scan": {"median": 1}}, "parts_of": {"scan": 3}}}}}',
+    b'{"benchmarks": {"render": {"like_for_like": {"frames_per_s": [1, 2]}}}}',
 ]
 
 
@@ -50,3 +52,11 @@ def test_odd_values_are_shown_not_plotted(tmp_path, capsys):
     assert main([str(bench), "--out", str(tmp_path / "REPORT.md")]) == 0
     text = (tmp_path / "REPORT.md").read_text()
     assert "| render_fps | x |" in text and not list(tmp_path.glob("*.png"))
+
+
+def test_odd_stage_figures_are_shown(tmp_path):
+    bench = tmp_path / "bench.json"
+    bench.write_text('{"benchmarks": {"render_stages": {"default": {"stages_ms": {"scan": {"median": "x"}, "cast": 3}},'
+                     ' "other": {"stages_ms": []}}}}')
+    assert main([str(bench), "--out", str(tmp_path / "REPORT.md")]) == 0
+    assert "| scan | x | – | – |" in (tmp_path / "REPORT.md").read_text()

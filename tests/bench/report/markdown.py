@@ -1,7 +1,7 @@
 """The benchmark report's Markdown: a pure function of the ``bench.json`` document.
 
-Sections for the modules whose figures read best as tables (render, per profile, realism, model,
-GPU, pre-training schedules), then every module's figures flattened, each under the command that
+Sections for the modules whose figures read best as tables (render, its time per stage, per
+profile, realism, model, GPU, pre-training schedules), then every module's figures flattened, each under the command that
 produced it. A module missing from the document, or a figure missing from a module, is left out.
 """
 
@@ -54,26 +54,42 @@ def flatten(data: Any, prefix: str = "") -> list[tuple[str, Any]]:
     return [(prefix, data)]
 
 
+def _wall_rows(wall: dict[str, Any], label: str) -> list[list[Any]]:
+    """One row per render length of an ``end_to_end_fps_wall`` object."""
+    lengths = {k for w in ("workers_1", "workers_2") for k in (wall.get(w) or {})}
+    return [[f"{label}, frames/s (wall clock, {n.replace('_', ' ')})", _get(wall, "workers_1", n),
+             _get(wall, "workers_2", n)] for n in sorted(lengths, key=lambda n: (len(n), n))]
+
+
 def _render(r: dict[str, Any]) -> list[str]:
     fps, floor = r.get("frames_per_s") or {}, r.get("floor_frames_per_s") or {}
     rows = []
     if fps:
         rows.append(["end-to-end `hoilgen render`, frames/s (marginal)", fps.get("workers_1"), fps.get("workers_2")])
-    wall = r.get("end_to_end_fps_wall") or {}
-    for n_frames in sorted({k for w in ("workers_1", "workers_2") for k in (wall.get(w) or {})}):
-        rows.append([f"end-to-end, frames/s (wall clock, {n_frames.replace('_', ' ')})",
-                     _get(wall, "workers_1", n_frames), _get(wall, "workers_2", n_frames)])
+    rows += _wall_rows(r.get("end_to_end_fps_wall") or {}, "end-to-end")
+    like = r.get("like_for_like") if isinstance(r.get("like_for_like"), dict) else {}
+    like_fps = like.get("frames_per_s") or {}
+    if like_fps:
+        rows.append(["like-for-like with DAPT (its sensor, human only), frames/s (marginal)",
+                     like_fps.get("workers_1"), like_fps.get("workers_2")])
+    rows += _wall_rows(like.get("end_to_end_fps_wall") or {}, "like-for-like")
     if floor:
-        rows.append(["floor (scene build + cast + contact), frames/s", floor.get("workers_1"), floor.get("workers_2")])
+        rows.append(["floor (BVH build of the posed meshes + cast), frames/s", floor.get("workers_1"),
+                     floor.get("workers_2")])
+    old = r.get("first_hits_contact_fps") or {}
+    if old:
+        rows.append(["first hits + contact (the floor before issue 13), frames/s", old.get("1_process"),
+                     old.get("2_processes")])
     if fps and floor and floor.get("workers_1") and floor.get("workers_2"):
         rows.append(["render / floor", round(fps["workers_1"] / floor["workers_1"], 3),
                      round(fps["workers_2"] / floor["workers_2"], 3)])
     if r.get("naive_frames_per_s") is not None:
         rows.append(["straightforward trimesh pipeline, frames/s", r["naive_frames_per_s"], ""])
     lines = _table(["figure", "1 worker", "2 workers"], rows)
-    per = [[name, _get(r, key, "min"), _get(r, key, "median"), _get(r, key, "max")]
+    per = [[f"{name}{suffix}", _get(d, key, "min"), _get(d, key, "median"), _get(d, key, "max")]
+           for d, suffix in ((r, ""), (like, ", like-for-like"))
            for key, name in (("rays_per_frame", "rays per frame"), ("points_per_frame", "points per frame"))
-           if isinstance(r.get(key), dict)]
+           if isinstance(d.get(key), dict)]
     lines += _table(["per frame", "min", "median", "max"], per)
     rss = r.get("rss_mb_1_worker_render") or {}
     if rss.get("peak_second_quarter") is not None:
@@ -84,6 +100,31 @@ def _render(r: dict[str, Any]) -> list[str]:
                     [[k, t.get("target"), t.get("measured"), t.get("judged_on"), t.get("met")]
                      for k, t in targets.items() if isinstance(t, dict)])
     return lines
+
+
+def _render_stages(s: dict[str, Any]) -> list[str]:
+    """Per-stage ms per frame, the configurations side by side; parts indented under their stage; each
+    configuration's sum of stage means beside ``render_shard`` on the same frames."""
+    configs = [n for n, c in s.items() if isinstance(c, dict) and isinstance(c.get("stages_ms"), dict)]
+    if not configs:
+        return []
+    head = ["stage"] + [f"{n} {m}" for n in configs for m in ("median", "p90", "mean")]
+    rows = []
+    for stage in dict.fromkeys(k for n in configs for k in s[n]["stages_ms"]):
+        rows.append([stage] + [_get(s[n], "stages_ms", stage, m) for n in configs for m in ("median", "p90", "mean")])
+        parts = dict.fromkeys(p for n in configs for p in (_get(s[n], "parts_of", stage) or []))
+        rows += [[f"· {part}"] + [_get(s[n], "parts_ms", part, m) for n in configs for m in ("median", "p90", "mean")]
+                 for part in parts]
+    rows.append(["sum of stage means"] + [c for n in configs for c in ("", "", s[n].get("sum_of_stage_means_ms"))])
+    lines = ["Milliseconds per frame (· rows: parts of the stage above, timed separately, not in the sum).", "",
+             *_table(head, rows)]
+    for n in configs:
+        c = s[n]
+        lines.append(f"- {n}: {_fmt(c.get('frames'))} frames ({_fmt(c.get('written'))} written), stages sum to "
+                     f"{_fmt(c.get('sum_of_stage_means_ms'))} ms per frame beside {_fmt(c.get('render_shard_ms_per_frame'))} "
+                     f"ms for `render_shard` on the same frames ({_fmt(c.get('render_shard_frames_per_s'))} frames/s): "
+                     f"{_fmt(c.get('profile_over_render_shard'))}x.")
+    return lines + [""]
 
 
 def _by_profile(profiles: dict[str, Any], published: Mapping[str, str] | None = None) -> list[str]:
@@ -146,6 +187,7 @@ def _pretrain(p: dict[str, Any]) -> list[str]:
 
 SECTIONS: tuple[tuple[str, str, Section], ...] = (
     ("render", "Render throughput", _render),
+    ("render_stages", "Render time per stage", _render_stages),
     ("procedural", "Per profile: the procedural generator", _procedural),
     ("realism", "Per profile: realism beside published human values", _realism),
     ("model", "Model forward / backward time and memory (CPU)", _model),

@@ -29,7 +29,7 @@ def render_workers(r: dict[str, Any], path: Path) -> Path | None:
         return None
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.plot(workers, [fps[f"workers_{n}"] for n in workers], "o-", label="hoilgen render (marginal)")
-    ax.plot(workers, [floor[f"workers_{n}"] for n in workers], "s--", label="floor: scene + cast + contact")
+    ax.plot(workers, [floor[f"workers_{n}"] for n in workers], "s--", label="floor: BVH build + cast")
     if isinstance(r.get("naive_frames_per_s"), (int, float)):
         ax.axhline(r["naive_frames_per_s"], color="grey", linestyle=":", label="trimesh pipeline")
     ax.set(xlabel="workers", ylabel="frames / s", xticks=workers, title="render throughput")
