@@ -1,13 +1,19 @@
 """End-to-end render throughput beside its floor and a plain trimesh pipeline, measured side by side.
 
-- ``end_to_end``: ``hoilgen render`` in a fresh process with the default 64-beam sensor (1 and 2
-  workers): source frames, LBS, placement, rays, casting, background, noise, contact, labels, Zarr
-  writing. Reported as wall-clock rate for N and 2N frames (start-up included) and as the marginal
-  rate N / (t(2N) - t(N)), in which process start-up and imports cancel. Shards hold N / 2 frames,
-  so both workers always have work. Each render runs twice; the faster run counts.
-- ``floor``: for the same frames, only what no renderer can skip: the per-frame scene build (BVH of
-  human + object), casting the same window rays (plus the analytic background) and the contact
-  distance queries. Measured in one spawned process (all N frames) and in two spawned processes
+- ``end_to_end``: ``hoilgen render`` in a fresh process (1 and 2 workers) in the two configurations of
+  issue 13 (:func:`tests.bench.render_stages.configurations`): the default command (64 beams over
+  -25..+3 deg, objects, walls, contact; the top-level figures) and ``like_for_like`` (DAPT's sensor,
+  64 beams over -10..+10 deg, 5-20 m, human only). Everything per frame is in: source frames, LBS,
+  clothing, placement, rays, casting, background, noise, contact, labels, Zarr writing. Reported as
+  wall-clock rate for N = 500 and 2N frames (start-up included) and as the marginal rate
+  N / (t(2N) - t(N)), in which process start-up and imports cancel. Shards hold N / 2 frames, so both
+  workers always have work. Each render runs twice; the faster run counts; the two configurations'
+  renders alternate.
+- ``floor`` (default configuration): for the same frames, only what no renderer can skip: a BVH of
+  each frame's posed meshes (the whole clothed human and the object) and the cast of the frame's
+  window rays, nothing else. ``first_hits_contact`` is what the floor was before issue 13, timed
+  beside it: first hits (facing faces, analytic background) plus the contact distance queries.
+  Both are measured in one spawned process (all N frames) and in two spawned processes
   side by side (the frames split by shard, as two render workers split them; both start together
   and the rate is N over the time until the last one finishes), so the 2-worker render is compared
   with what this machine's two cores deliver for the floor, not with twice one core. Each floor is
@@ -43,18 +49,20 @@ from pathlib import Path
 import numpy as np
 
 from hoilgen import labels, raycast, render, workers
+from hoilgen.errors import Skip
 from hoilgen.labels import vertex_contact
 from hoilgen.plan import RenderConfig, RunOptions, open_sensor, plan_shards
 from hoilgen.scene import Scene, first_hits, frame_scene, is_closed
 from hoilgen.sources.registry import open_source
+from tests.bench.render_stages import configurations
 
 REPO = Path(__file__).parents[2]
 RSS_POLL_S = 0.2
 
 
 def _geometries(config: RenderConfig, shards: list[int] | None = None) -> list[Scene]:
-    """Every frame of the render's ``shards`` (all by default) placed and rayed exactly as the renderer
-    does (not timed)."""
+    """Every frame of the render's ``shards`` (all by default) dressed, placed and rayed as the renderer
+    does (not timed); frames the renderer skips at placement are left out."""
     source = open_source(config.dataset, body_model=config.body_model, seed=config.seed, **dict(config.source_options))
     sensor = open_sensor(config)
     models = render.BodyModels(config.body_model)
@@ -64,54 +72,73 @@ def _geometries(config: RenderConfig, shards: list[int] | None = None) -> list[S
             continue
         for piece in plan.slices:
             context, frames = render.sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor)
-            for posed in render.pose_frames(frames, models):
+            if not frames:
+                continue
+            outfit = render.sequence_outfit(config, context.ref, frames[0].body.gender)
+            for posed in render.pose_frames(frames, models, outfit):
                 state = posed.frame.object
                 template = source.template(state.template) if state is not None and context.object_kept else None
                 closed = template is not None and is_closed(template.faces)
-                geometry = frame_scene(posed, template, context, sensor, config, closed)
-                if not isinstance(geometry, str):
-                    out.append(geometry)
+                try:
+                    out.append(frame_scene(posed, template, context, sensor, config, closed))
+                except Skip:
+                    continue
     return out
 
 
 def _floor_pass(geometries: list[Scene], config: RenderConfig) -> None:
+    """The floor: a BVH of each frame's posed meshes (the whole clothed human and object) and the cast of
+    the frame's rays, nothing else."""
+    for g in geometries:
+        meshes = [(g.human_surface, g.human_faces), *g.meshes[1:]]
+        raycast.build_scene(meshes, backend=config.backend, threads=1).cast(g.rays.origins, g.rays.directions)
+
+
+def _first_hits_contact_pass(geometries: list[Scene], config: RenderConfig) -> None:
+    """What the floor used to be: first hits (facing faces, background) and the contact labels."""
     for g in geometries:
         first_hits(g, config.backend)
         vertex_contact(g, config.contact_threshold)
 
 
+FLOOR_PASSES = {"floor": _floor_pass, "first_hits_contact": _first_hits_contact_pass}
+
+
 def _floor_worker(config: RenderConfig, shards: list[int], rounds: int, barrier, results) -> None:
-    """A spawned floor process: make its frames' geometry, warm up, then time the floor ``rounds``
-    times, each round starting together with the other processes."""
+    """A spawned floor process: make its frames' geometry, warm up, then time each of
+    :data:`FLOOR_PASSES` ``rounds`` times, each timing starting together with the other processes."""
     geometries = _geometries(config, shards)
-    _floor_pass(geometries[:4], config)  # imports, first BVH
+    for timed in FLOOR_PASSES.values():
+        timed(geometries[:4], config)  # imports, first BVH
     for r in range(rounds):
-        barrier.wait()
-        start = time.perf_counter()  # CLOCK_MONOTONIC: comparable between processes
-        _floor_pass(geometries, config)
-        results.put((r, start, time.perf_counter(), len(geometries)))
+        for name, timed in FLOOR_PASSES.items():
+            barrier.wait()
+            start = time.perf_counter()  # CLOCK_MONOTONIC: comparable between processes
+            timed(geometries, config)
+            results.put((name, r, start, time.perf_counter(), len(geometries)))
 
 
-def _floor(config: RenderConfig, groups: list[list[int]], rounds: int) -> tuple[list[float], int]:
-    """Floor rates (frames/s), one per round, with one spawned process per group of shards, all timed
-    together: the frames of every group over the time from the round's common start to the last
-    process's end."""
+def _floor(config: RenderConfig, groups: list[list[int]], rounds: int) -> tuple[dict[str, list[float]], int]:
+    """Rates (frames/s) of each of :data:`FLOOR_PASSES`, one per round, with one spawned process per group
+    of shards, all timed together: the frames of every group over the time from the common start to the
+    last process's end."""
     context = multiprocessing.get_context("spawn")
     barrier, results = context.Barrier(len(groups)), context.Queue()
     with workers._child_environment():  # the environment render workers get
         processes = [context.Process(target=_floor_worker, args=(config, g, rounds, barrier, results)) for g in groups]
         for p in processes:
             p.start()
-    spans = [results.get() for _ in range(rounds * len(processes))]
+    spans = [results.get() for _ in range(rounds * len(FLOOR_PASSES) * len(processes))]
     for p in processes:
         p.join()
         if p.exitcode != 0:
             raise RuntimeError(f"a floor process failed (exit status {p.exitcode})")
-    frames = sum(n for r, _, _, n in spans if r == 0)
-    rates = []
-    for r in range(rounds):
-        spans_r = [(s, e) for q, s, e, _ in spans if q == r]
-        rates.append(frames / (max(e for _, e in spans_r) - min(s for s, _ in spans_r)))
+    frames = sum(n for name, r, _, _, n in spans if r == 0 and name == "floor")
+    rates: dict[str, list[float]] = {}
+    for name in FLOOR_PASSES:
+        for r in range(rounds):
+            spans_r = [(s, e) for k, q, s, e, _ in spans if q == r and k == name]
+            rates.setdefault(name, []).append(frames / (max(e for _, e in spans_r) - min(s for s, _ in spans_r)))
     return rates, frames
 
 
@@ -180,12 +207,23 @@ def _rss_mb(pid: int) -> float | None:
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _sensor_flags(config: RenderConfig) -> list[str]:
+    """The command-line flags of ``config``'s sensor and scene options (``--flag=value``: a pair such as
+    ``--vfov=-10.0,10.0`` must not read as a flag)."""
+    flags = [] if config.beams is None else [f"--beams={config.beams}"]
+    for name in ("vfov", "azimuth_step", "range_min", "range_max", "object_prob", "wall_prob", "occluder_prob"):
+        value = getattr(config, name)
+        text = ",".join(map(repr, value)) if isinstance(value, tuple) else repr(value)
+        flags.append(f"--{name.replace('_', '-')}={text}")
+    return flags
+
+
 def _cli_render(config: RenderConfig, out: Path, n_workers: int) -> tuple[float, list[float]]:
     """Seconds for ``hoilgen render`` as a user runs it (a fresh process: imports, source, writing),
     and the render process's RSS (MB) sampled every :data:`RSS_POLL_S` seconds."""
     argv = ["render", "--dataset", config.dataset, "--frames", str(config.frames), "--shard-size",
             str(config.shard_size), "--seed", str(config.seed), "--backend", config.backend,
-            "--workers", str(n_workers), "--out", str(out)]
+            "--workers", str(n_workers), "--out", str(out), *_sensor_flags(config)]
     code = "import sys; from hoilgen.cli import main; main(sys.argv[1:])"
     rss: list[float] = []
     start = time.perf_counter()
@@ -206,12 +244,32 @@ def _target(target: float, measured: float, judged_on: str) -> dict:
     return {"target": target, "measured": round(measured, 3), "judged_on": judged_on, "met": bool(measured >= target)}
 
 
+def _rates(wall: dict[tuple[str, int, int], float], name: str, n_frames: int) -> tuple[dict, dict]:
+    """Wall-clock rates (workers -> frames -> frames/s) and marginal rates (workers -> frames/s) of one
+    configuration's renders of ``n_frames`` and twice as many frames."""
+    wall_fps = {n: {f: f / wall[name, n, f] for f in (n_frames, 2 * n_frames)} for n in (1, 2)}
+    marginal = {n: n_frames / (wall[name, n, 2 * n_frames] - wall[name, n, n_frames]) for n in (1, 2)}
+    return wall_fps, marginal
+
+
+def _end_to_end(wall_fps: dict, marginal: dict) -> dict:
+    return {
+        "end_to_end_fps_wall": {
+            f"workers_{n}": {f"{f}_frames": round(fps, 1) for f, fps in wall_fps[n].items()} for n in (1, 2)
+        } | {"includes": "process start, imports, source, writing"},
+        "end_to_end_fps_marginal": {f"workers_{n}": round(marginal[n], 1) for n in (1, 2)},
+    }
+
+
+def _per_frame(values: list[int] | tuple[int, int, int]) -> dict:
+    return dict(zip(("min", "median", "max"), values or (0, 0, 0)))
+
+
 def run(quick: bool) -> dict:
-    n_frames = 100 if quick else 1000
+    n_frames = 100 if quick else 500
     floor_rounds, render_rounds = (1, 1) if quick else (3, 2)
-    config = RenderConfig(dataset="behave", frames=n_frames, shard_size=n_frames // 2, seed=1)
-    config = replace(config, backend=raycast.available_backends()[0])
-    double = replace(config, frames=2 * n_frames)
+    configs = {name: replace(c, shard_size=n_frames // 2) for name, c in configurations(n_frames).items()}
+    config, like = configs["default"], configs["like_for_like"]
     n_shards = len(plan_shards(open_source(config.dataset, seed=config.seed).sequences(), n_frames,
                                       config.shard_size))
     tmp = Path(tempfile.mkdtemp(prefix="bench-render-"))
@@ -220,31 +278,41 @@ def run(quick: bool) -> dict:
     def note(step: str, **figures) -> None:
         timeline.append({"step": step, "load_average_1min": round(os.getloadavg()[0], 2), **figures})
 
+    def floor_note(step: str, rates: dict[str, list[float]]) -> None:
+        note(step, fps=[round(f, 1) for f in rates["floor"]],
+             first_hits_contact_fps=[round(f, 1) for f in rates["first_hits_contact"]])
+
     try:
         # Each floor runs just before the renders it is compared with, so both see the same machine state;
-        # floors are the best of their rounds and renders the fastest of theirs.
+        # floors are the best of their rounds and renders the fastest of theirs. The two configurations'
+        # renders alternate within each round.
         note("start")
         floor1_rounds, floor_frames = _floor(config, [list(range(n_shards))], floor_rounds)
-        note("floor_1_process", fps=[round(f, 1) for f in floor1_rounds])
-        stats_out = tmp / f"w1-{n_frames}-0"  # kept: its shards give the points per frame
-        wall: dict[tuple[int, int], float] = {}
-        rss: dict[tuple[int, int], list[float]] = {}
+        floor_note("floor_1_process", floor1_rounds)
+        stats_out = {name: tmp / f"{name}-w1-{n_frames}-0" for name in configs}  # kept: points per frame
+        wall: dict[tuple[str, int, int], float] = {}
+        rss: dict[tuple[str, int, int], list[float]] = {}
         for n_workers, floor_groups in ((1, None), (2, [list(range(i, n_shards, 2)) for i in range(2)])):
             if floor_groups is not None:
                 floor2_rounds, _ = _floor(config, floor_groups, floor_rounds)
-                note("floor_2_processes", fps=[round(f, 1) for f in floor2_rounds])
+                floor_note("floor_2_processes", floor2_rounds)
             for round_ in range(render_rounds):
-                for c in (config, double):
-                    out = tmp / f"w{n_workers}-{c.frames}-{round_}"
-                    seconds, samples = _cli_render(c, out, n_workers)
-                    if out != stats_out:
-                        shutil.rmtree(out)
-                    key = (n_workers, c.frames)
-                    wall[key] = min(wall.get(key, math.inf), seconds)
-                    rss.setdefault(key, samples)
-                    note(f"render_{n_workers}_worker{'s' if n_workers > 1 else ''}_{c.frames}_frames", seconds=round(seconds, 2))
-        floor1, floor2 = max(floor1_rounds), max(floor2_rounds)
-        summary = workers.run_render(config, RunOptions(out=stats_out, resume=True))  # stats only
+                for name, base in configs.items():
+                    for c in (base, replace(base, frames=2 * n_frames)):
+                        out = tmp / f"{name}-w{n_workers}-{c.frames}-{round_}"
+                        seconds, samples = _cli_render(c, out, n_workers)
+                        if out not in stats_out.values():
+                            shutil.rmtree(out)
+                        key = (name, n_workers, c.frames)
+                        wall[key] = min(wall.get(key, math.inf), seconds)
+                        rss.setdefault(key, samples)
+                        note(f"render_{name}_{n_workers}_worker{'s' if n_workers > 1 else ''}_{c.frames}_frames",
+                             seconds=round(seconds, 2))
+        floor1, floor2 = max(floor1_rounds["floor"]), max(floor2_rounds["floor"])
+        old1, old2 = max(floor1_rounds["first_hits_contact"]), max(floor2_rounds["first_hits_contact"])
+        summaries = {name: workers.run_render(c, RunOptions(out=stats_out[name], resume=True))  # stats only
+                     for name, c in configs.items()}
+        summary = summaries["default"]
         frames_done = summary.written + sum(summary.skipped.values())
 
         geometries = _geometries(config)
@@ -266,25 +334,31 @@ def run(quick: bool) -> dict:
         for g in with_object[:k]:
             _trimesh_frame(g, config.contact_threshold)
         trimesh_fps = k / (time.perf_counter() - t)
+        like_rays = [len(g.rays) for g in _geometries(like)]
         note("end")
 
-        wall_fps = {n: {f: f / wall[n, f] for f in (n_frames, 2 * n_frames)} for n in (1, 2)}
-        marginal = {n: n_frames / (wall[n, 2 * n_frames] - wall[n, n_frames]) for n in (1, 2)}
-        samples = rss[1, 2 * n_frames]
+        wall_fps, marginal = _rates(wall, "default", n_frames)
+        like_wall, like_marginal = _rates(wall, "like_for_like", n_frames)
+        short = {name: w[2][n_frames] / w[1][n_frames] for name, w in (("default", wall_fps), ("like_for_like", like_wall))}
+        samples = rss["default", 1, 2 * n_frames]
         quarter = len(samples) // 4  # the second quarter has imports and the first shard behind it
         early_peak, late_peak = max(samples[quarter:2 * quarter], default=0.0), max(samples[3 * quarter:], default=0.0)
         rays = [len(g.rays) for g in geometries]
         targets = {
-            "fps_2_workers_marginal": _target(60, marginal[2], "end_to_end_fps_marginal.workers_2"),
-            "fps_2_workers_wall": _target(60, wall_fps[2][2 * n_frames], f"end_to_end_fps_wall.workers_2 ({2 * n_frames} frames)"),
-            "ratio_2_workers_to_floor_2_processes": _target(0.5, marginal[2] / floor2, "marginal 2 workers / floor 2 processes"),
-            "ratio_1_worker_to_floor_1_process": _target(0.5, marginal[1] / floor1, "marginal 1 worker / floor 1 process"),
+            "like_for_like_fps_1_worker": _target(250, like_marginal[1], "like_for_like.end_to_end_fps_marginal.workers_1"),
+            "like_for_like_fps_2_workers": _target(450, like_marginal[2], "like_for_like.end_to_end_fps_marginal.workers_2"),
+            "fps_1_worker": _target(150, marginal[1], "end_to_end_fps_marginal.workers_1"),
+            "fps_2_workers": _target(280, marginal[2], "end_to_end_fps_marginal.workers_2"),
+            "ratio_1_worker_to_floor_1_process": _target(0.8, marginal[1] / floor1, "marginal 1 worker / floor 1 process"),
+            "ratio_2_workers_to_floor_2_processes": _target(0.8, marginal[2] / floor2, "marginal 2 workers / floor 2 processes"),
+            "short_render_2_workers_over_1": _target(1.7, short["default"], f"wall 2 workers / 1 worker, {n_frames} frames"),
             "speedup_vs_trimesh": _target(30, wall_fps[1][n_frames] / trimesh_fps, f"wall 1 worker ({n_frames} frames) / trimesh"),
             "memory_flat": {"target": "peak RSS of the last quarter <= 1.05 x that of the second quarter",
                             "measured": round(late_peak / early_peak, 3) if early_peak else None,
                             "judged_on": f"1-worker render of {2 * n_frames} frames",
                             "met": bool(early_peak and late_peak <= 1.05 * early_peak)},
         }
+        like_summary = summaries["like_for_like"]
         return {
             "frames_per_s": {f"workers_{n}": round(marginal[n], 1) for n in (1, 2)} | {"measure": "marginal"},
             "floor_frames_per_s": {"workers_1": round(floor1, 1), "workers_2": round(floor2, 1)},
@@ -294,14 +368,24 @@ def run(quick: bool) -> dict:
             "sensor": "uniform64 (-25..+3 deg, 2650 columns)",
             "shard_size": config.shard_size,
             "rays_per_frame": {"min": min(rays), "median": statistics.median(rays), "max": max(rays)},
-            "points_per_frame": dict(zip(("min", "median", "max"), summary.points_per_frame or (0, 0, 0))),
+            "points_per_frame": _per_frame(summary.points_per_frame),
             "skipped": summary.skipped,
-            "end_to_end_fps_wall": {
-                f"workers_{n}": {f"{f}_frames": round(wall_fps[n][f], 1) for f in (n_frames, 2 * n_frames)} for n in (1, 2)
-            } | {"includes": "process start, imports, source, writing"},
-            "end_to_end_fps_marginal": {f"workers_{n}": round(marginal[n], 1) for n in (1, 2)},
+            **_end_to_end(wall_fps, marginal),
+            "short_render_wall_2_workers_over_1": {name: round(v, 3) for name, v in short.items()},
+            "like_for_like": {
+                "frames_per_s": {f"workers_{n}": round(like_marginal[n], 1) for n in (1, 2)} | {"measure": "marginal"},
+                "sensor": "uniform64 (-10..+10 deg, 2650 columns), 5-20 m, human only (no object, wall or occluder)",
+                "frames": like_summary.written + sum(like_summary.skipped.values()),
+                "rays_per_frame": {"min": min(like_rays), "median": statistics.median(like_rays), "max": max(like_rays)},
+                "points_per_frame": _per_frame(like_summary.points_per_frame),
+                "skipped": like_summary.skipped,
+                **_end_to_end(like_wall, like_marginal),
+            },
             "floor_fps": {"1_process": round(floor1, 1), "2_processes": round(floor2, 1),
-                          "2_process_scaling": round(floor2 / floor1, 3), "rounds": floor_rounds},
+                          "2_process_scaling": round(floor2 / floor1, 3), "rounds": floor_rounds,
+                          "measures": "BVH build of the posed meshes + cast of the frame's rays"},
+            "first_hits_contact_fps": {"1_process": round(old1, 1), "2_processes": round(old2, 1),
+                                       "measures": "first hits (facing faces, background) + contact: the floor before issue 13"},
             "render_rounds": render_rounds,
             "ratio_marginal_1_worker_to_floor_1_process": round(marginal[1] / floor1, 3),
             "ratio_marginal_2_workers_to_floor_2_processes": round(marginal[2] / floor2, 3),
