@@ -73,11 +73,13 @@ class Profile:
     points: list[int] = field(default_factory=list)
 
     def frame(self, outcome: str, times: dict[str, float]) -> None:
+        """Add one frame: its outcome and the seconds of the stages and parts it reached."""
         self.outcome.append(outcome)
         for key, values in self.seconds.items():
             values.append(times.get(key, np.nan))
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Seconds per stage or part as arrays over the frames."""
         return {k: np.asarray(v, dtype=np.float64) for k, v in self.seconds.items()}
 
 
