@@ -268,20 +268,32 @@ def frame_scene(
     )
 
 
+def reached_meshes(scene: Scene) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]]:
+    """What the frame's rays are cast against: per mesh (human, then object) its surface with only the faces
+    a ray can reach (:mod:`hoilgen.ray_reach`), and those faces' numbers in the whole mesh."""
+    rays = scene.rays
+    casts = [reachable_faces(scene.human_surface, scene.human_faces, scene.human_cast, rays.origins,
+                             rays.directions, rays.ring)]
+    meshes = [(scene.human_surface, scene.human_faces[casts[0]])]
+    if scene.object_vertices is not None:
+        casts.append(reachable_faces(scene.object_vertices, scene.object_faces, scene.object_cast,
+                                     rays.origins, rays.directions, rays.ring))
+        meshes.append((scene.object_vertices, scene.object_faces[casts[1]]))
+    return meshes, casts
+
+
 def first_hits(scene: Scene, backend: str) -> FirstHits:
     """First hit of every ray: the mesh scene (a BVH over the human's and the object's faces the rays can
-    reach, :mod:`hoilgen.ray_reach`) or the analytic background."""
+    reach, :func:`reached_meshes`) or the analytic background."""
     rays = scene.rays
-    human_cast = reachable_faces(scene.human_surface, scene.human_faces, scene.human_cast, rays.origins,
-                                 rays.directions, rays.ring)
-    meshes = [(scene.human_surface, scene.human_faces[human_cast])]
-    casts = [human_cast]
-    if scene.object_vertices is not None:
-        object_cast = reachable_faces(scene.object_vertices, scene.object_faces, scene.object_cast,
-                                      rays.origins, rays.directions, rays.ring)
-        meshes.append((scene.object_vertices, scene.object_faces[object_cast]))
-        casts.append(object_cast)
+    meshes, casts = reached_meshes(scene)
     hits = raycast.build_scene(meshes, backend=backend, threads=1).cast(rays.origins, rays.directions)
+    return merged_hits(scene, hits, casts)
+
+
+def merged_hits(scene: Scene, hits: raycast.MeshHits, casts: list[np.ndarray]) -> FirstHits:
+    """The mesh hits of :func:`first_hits` (face numbers within ``casts``) merged with the analytic background."""
+    rays = scene.rays
     face = np.full(len(hits.face), -1, dtype=np.int64)
     for g, cast in enumerate(casts):
         on = hits.geometry == g

@@ -16,10 +16,11 @@ them, so the profile follows the renderer as its insides change:
   spread over its frames.
 
 ``parts`` split two stages, each part timed by a separate call beside the stage (not counted in the
-sum): ``lbs`` is posing without the outfit and ``clothing`` the rest of posing; ``bvh_build``,
-``cast`` (:mod:`hoilgen.raycast`'s ``build_scene`` and ``cast`` on the scene's cast meshes and rays),
-``background`` (:func:`hoilgen.scene.intersect_background`) and ``noise``
-(:func:`hoilgen.sensors.apply_sensor_noise`) are what ``scan`` did when this was written.
+sum): ``lbs`` is posing without the outfit and ``clothing`` the rest of posing; ``reach``
+(:func:`hoilgen.scene.reached_meshes`: which faces the rays can hit), ``bvh_build_and_cast``
+(:mod:`hoilgen.raycast`'s ``build_scene`` and ``cast`` on those faces: Open3D builds the BVH inside the
+first cast, so the two are one figure), ``background`` (:func:`hoilgen.scene.merged_hits`: the analytic
+background and the merge) and ``noise`` (:func:`hoilgen.sensors.apply_sensor_noise`) are what ``scan`` does.
 
 Each round profiles every frame, then renders the same frames with ``render_shard`` (the order
 alternates between rounds); per frame and stage the fastest round counts, and ``render_shard`` its
@@ -51,7 +52,7 @@ from hoilgen.sources.base import Source
 from hoilgen.workers import generator_attr
 
 STAGES = ("source", "posing", "scene", "scan", "contact", "record", "write")
-PARTS = {"posing": ("lbs", "clothing"), "scan": ("bvh_build", "cast", "background", "noise")}
+PARTS = {"posing": ("lbs", "clothing"), "scan": ("reach", "bvh_build_and_cast", "background", "noise")}
 
 
 def configurations(frames: int) -> dict[str, RenderConfig]:
@@ -116,12 +117,12 @@ def _scan_parts(placed: scene.Scene, context: scene.SequenceContext, sensor: sen
                 ) -> dict[str, float]:
     """The parts of :func:`hoilgen.render.scan`, each timed through the public function that does it."""
     rays, frame = placed.rays, placed.frame
-    bvh, build_s = _clock(raycast.build_scene, placed.cast_meshes, config.backend, 1)
-    hits, cast_s = _clock(bvh.cast, rays.origins, rays.directions)
-    _, background_s = _clock(scene.intersect_background, rays.origins, rays.directions, placed.ground, placed.boxes)
+    (meshes, casts), reach_s = _clock(scene.reached_meshes, placed)
+    hits, cast_s = _clock(lambda: raycast.build_scene(meshes, config.backend, 1).cast(rays.origins, rays.directions))
+    merged, background_s = _clock(scene.merged_hits, placed, hits, casts)
     noise = seeding.rng(config.seed, frame.dataset, frame.sequence, frame.frame_index, "noise")
-    _, noise_s = _clock(sensors.apply_sensor_noise, sensor, rays, hits.t, noise, context.beam_bias)
-    return {"bvh_build": build_s, "cast": cast_s, "background": background_s, "noise": noise_s}
+    _, noise_s = _clock(sensors.apply_sensor_noise, sensor, rays, merged.t, noise, context.beam_bias)
+    return {"reach": reach_s, "bvh_build_and_cast": cast_s, "background": background_s, "noise": noise_s}
 
 
 def _profile_frame(posed: scene.PosedFrame, template: ObjectTemplate | None, object_id: int, closed: dict[str, bool],
