@@ -91,7 +91,7 @@ finetune: finetune-data
 		--json $(FT_RUN)/eval.json
 
 # Temporal refinement (`make refine`, after `make pretrain`): Table S1 on road sequences (seeds 4, 5, 6).
-REFINE_FRAMES ?= 600
+REFINE_FRAMES ?= 1800
 
 refine-data: install
 	$(RENDER) --dataset road --seed 4 --frames $(REFINE_FRAMES) --out data/refine/train/road

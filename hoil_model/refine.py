@@ -16,7 +16,7 @@ with its edge frames).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,13 +37,15 @@ class CTRefineConfig:
 
 @dataclass(frozen=True)
 class RefineTrainConfig:
-    """How CTRefine is trained: steps, learning rate, windows per batch, seed, torch threads (0: default)."""
+    """How CTRefine is trained: steps, learning rate, windows per batch, seed, torch threads (0: default), and
+    how often (steps) the held-out score that picks the kept weights is taken (0: keep the last)."""
 
     steps: int = 600
     lr: float = 1e-3
     batch_size: int = 32
     seed: int = 0
     threads: int = 1
+    check_every: int = 50
 
 
 class CTRefine(nn.Module):
@@ -128,10 +130,25 @@ def training_windows(preds: Sequence[np.ndarray], contacts: Sequence[np.ndarray]
     return tuple(np.stack(b) for b in out)
 
 
+@dataclass
+class RefinerFit:
+    """A trained CTRefine, its training loss per step, and the step whose weights it holds with their held-out
+    score (step 0 is the untrained refiner, which returns its input; None without a held-out score)."""
+
+    model: CTRefine
+    losses: list[float]
+    kept_step: int
+    kept_score: float | None
+
+
 def train_refiner(preds: Sequence[np.ndarray], contacts: Sequence[np.ndarray], truths: Sequence[np.ndarray],
                   visible: Sequence[np.ndarray], config: CTRefineConfig = CTRefineConfig(),
-                  train: RefineTrainConfig = RefineTrainConfig()) -> tuple[CTRefine, list[float]]:
-    """A CTRefine trained on sequences of predictions against their ground truth; (model, loss per step)."""
+                  train: RefineTrainConfig = RefineTrainConfig(),
+                  held_out: Callable[[CTRefine], float] | None = None) -> RefinerFit:
+    """A CTRefine trained on sequences of predictions against their ground truth. With ``held_out`` (a score
+    of a refiner on other sequences, lower is better: the validation split's MPJPE), the weights kept are
+    those of the best-scoring check, every ``train.check_every`` steps from step 0 (the identity): a refiner
+    that only learned the training sequences' quirks is not kept over one that helps."""
     if train.threads:
         torch.set_num_threads(train.threads)
     kp, ct, gt, vis = training_windows(preds, contacts, truths, visible, config.window)
@@ -140,9 +157,21 @@ def train_refiner(preds: Sequence[np.ndarray], contacts: Sequence[np.ndarray], t
     model = CTRefine(kp.shape[2], config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=train.lr, weight_decay=0.0)
     tensors = [torch.from_numpy(a.astype(np.float32)) for a in (kp, ct, gt)] + [torch.from_numpy(vis.astype(bool))]
-    losses = []
+    losses: list[float] = []
+    best: tuple[float, int, dict[str, Tensor]] | None = None
+
+    def check(step: int) -> None:
+        nonlocal best
+        model.eval()
+        score = float(held_out(model))
+        model.train()
+        if best is None or score < best[0]:
+            best = (score, step, {k: v.detach().clone() for k, v in model.state_dict().items()})
+
     model.train()
     for step in range(train.steps):
+        if held_out is not None and train.check_every and step % train.check_every == 0:
+            check(step)
         for group in optimizer.param_groups:  # cosine to zero
             group["lr"] = train.lr * 0.5 * (1 + np.cos(np.pi * step / train.steps))
         idx = torch.from_numpy(rng.integers(0, len(kp), min(train.batch_size, len(kp))))
@@ -153,4 +182,9 @@ def train_refiner(preds: Sequence[np.ndarray], contacts: Sequence[np.ndarray], t
         loss.backward()
         optimizer.step()
         losses.append(float(loss.detach()))
-    return model.eval(), losses
+    if held_out is None:
+        return RefinerFit(model.eval(), losses, train.steps, None)
+    check(train.steps)
+    score, step, weights = best
+    model.load_state_dict(weights)
+    return RefinerFit(model.eval(), losses, step, score)

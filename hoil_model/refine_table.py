@@ -128,7 +128,8 @@ def pose_scores(pred: list[np.ndarray], seqs: Sequences) -> dict[str, float]:
 
 
 def refine_table(recipe: RefineRecipe) -> list[dict[str, Any]]:
-    """Table S1 rows on ``data.test`` (baselines tuned on ``data.val``, CTRefine trained on ``data.train``)."""
+    """Table S1 rows on ``data.test`` (baselines tuned on ``data.val``, CTRefine trained on ``data.train`` and
+    its weights picked on ``data.val``)."""
     state = load_checkpoint(recipe.data.checkpoint)
     model, model_recipe = model_from_checkpoint(state)
     splits = {name: predict_sequences(model, model_recipe, getattr(recipe.data, name), recipe.data.batch_size)
@@ -140,9 +141,14 @@ def refine_table(recipe: RefineRecipe) -> list[dict[str, Any]]:
         f = make_filter(method, params, test.fps)
         rows.append({"method": method, **pose_scores([f(p) for p in test.pred], test), "params": params})
     tr = splits["train"]
-    refiner, losses = train_refiner(tr.pred, tr.contact, tr.truth, tr.visible, recipe.model, recipe.train)
-    refined = [refine_sequence(refiner, p, c) for p, c in zip(test.pred, test.contact)]
+
+    def val_mpjpe(refiner: Any) -> float:
+        return pose_scores([refine_sequence(refiner, p, c) for p, c in zip(val.pred, val.contact)], val)["mpjpe_mm"]
+
+    fit = train_refiner(tr.pred, tr.contact, tr.truth, tr.visible, recipe.model, recipe.train, val_mpjpe)
+    refined = [refine_sequence(fit.model, p, c) for p, c in zip(test.pred, test.contact)]
     rows.append({"method": "ctrefine", **pose_scores(refined, test),
-                 "params": {"steps": recipe.train.steps, "final_loss_m": float(np.mean(losses[-20:])),
-                            "train_sequences": len(tr.pred)}})
+                 "params": {"steps": recipe.train.steps, "kept_step": fit.kept_step,
+                            "val_mpjpe_mm": round(fit.kept_score, 2) if fit.kept_score is not None else None,
+                            "final_loss_m": float(np.mean(fit.losses[-20:])), "train_sequences": len(tr.pred)}})
     return rows

@@ -59,7 +59,9 @@ def one_euro(x: np.ndarray, rate: float, min_cutoff: float, beta: float, d_cutof
 GRIDS: dict[str, dict[str, Sequence[float]]] = {
     "gaussian": {"sigma": (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)},
     "savitzky-golay": {"window": (5, 7, 9, 11, 15), "order": (1, 2, 3)},
-    "one-euro": {"min_cutoff": (0.25, 0.5, 1.0, 2.0, 4.0), "beta": (0.0, 0.01, 0.1, 1.0), "d_cutoff": (1.0,)},
+    # up to cutoffs above the Nyquist rate of 10-30 fps data: the causal filter lags, and on fast motion the
+    # best setting can be close to no filtering at all
+    "one-euro": {"min_cutoff": (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0), "beta": (0.0, 0.01, 0.1, 1.0), "d_cutoff": (1.0,)},
 }
 
 

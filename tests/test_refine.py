@@ -52,16 +52,40 @@ def test_an_untrained_refiner_returns_its_input_and_windows_cover_the_sequence()
 def test_ctrefine_reduces_error_and_jitter_on_held_out_noisy_sequences():
     train = noisy_sequences(24, 40, seed=0, sigma=0.04)
     test = noisy_sequences(6, 40, seed=1, sigma=0.04)
-    model, losses = train_refiner(*train, CTRefineConfig(window=12, dim=32, heads=2),
-                                  RefineTrainConfig(steps=150, lr=3e-3, batch_size=16))
-    assert losses[-1] < losses[0]
-    refined = [refine_sequence(model, p, c) for p, c in zip(test[0], test[1])]
+    fit = train_refiner(*train, CTRefineConfig(window=12, dim=32, heads=2),
+                        RefineTrainConfig(steps=150, lr=3e-3, batch_size=16))
+    assert fit.losses[-1] < fit.losses[0] and fit.kept_step == 150 and fit.kept_score is None
+    refined = [refine_sequence(fit.model, p, c) for p, c in zip(test[0], test[1])]
     before, after = mpjpe(test[0], test[2]), mpjpe(refined, test[2])
     print(f"CTRefine on noisy sequences: MPJPE {1000 * before:.1f} -> {1000 * after:.1f} mm, "
           f"jitter {1000 * jitter(test[0]):.1f} -> {1000 * jitter(refined):.1f} mm/frame^2")
     # Measured: 63.8 -> 51.2 mm (a Gaussian filter, sigma 2 frames: 56.9 mm), jitter 0.16 -> 0.10.
     assert after < 0.9 * before
     assert jitter(refined) < 0.8 * jitter(test[0])
+
+
+def test_weights_are_picked_on_held_out_sequences_and_a_harmful_refiner_is_not_kept():
+    """Checked every 25 steps on validation, the kept weights are the best check's, step 0 (the identity)
+    included: trained to add a bias that validation does not have, the refiner keeps its untrained weights."""
+    train = noisy_sequences(12, 30, seed=3, sigma=0.02)
+    biased = [t + 0.3 for t in train[2]]  # the training truth lies 30 cm off the predictions' truth
+    val = noisy_sequences(4, 30, seed=4, sigma=0.02)
+    scores = []
+
+    def held_out(model):
+        scores.append(mpjpe([refine_sequence(model, p, c) for p, c in zip(val[0], val[1])], val[2]))
+        return scores[-1]
+
+    fit = train_refiner(train[0], train[1], biased, train[3], CTRefineConfig(window=8, dim=16, heads=2),
+                        RefineTrainConfig(steps=100, lr=3e-3, batch_size=16, check_every=25), held_out)
+    assert len(scores) == 5 and fit.kept_step == 0 and fit.kept_score == scores[0] == min(scores)
+    assert scores[-1] > scores[0]  # training did move it away
+    kept = [refine_sequence(fit.model, p, c) for p, c in zip(val[0], val[1])]
+    assert mpjpe(kept, val[2]) == pytest.approx(scores[0], abs=1e-9)
+
+    good = train_refiner(*train, CTRefineConfig(window=8, dim=16, heads=2),
+                         RefineTrainConfig(steps=100, lr=3e-3, batch_size=16, check_every=25), held_out)
+    assert good.kept_step > 0 and good.kept_score < scores[5]  # scores[5] is this run's step 0
 
 
 def test_smoothing_baselines_reduce_noise_and_tuning_picks_the_best():
