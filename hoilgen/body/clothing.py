@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from hoilgen.body.normals import vertex_normals
+
 # SMPL parts (the vertex part labels of every body family).
 PELVIS, L_THIGH, R_THIGH, SPINE1, L_SHIN, R_SHIN, SPINE2, L_FOOT, R_FOOT, SPINE3 = range(10)
 L_TOES, R_TOES, NECK, L_COLLAR, R_COLLAR, HEAD, L_UPPER_ARM, R_UPPER_ARM, L_FOREARM, R_FOREARM = range(10, 20)
@@ -209,27 +211,6 @@ def smooth(values: np.ndarray, faces: np.ndarray, n_vertices: int, steps: int) -
     for _ in range(steps):
         out = (adjacency @ out) / weights
     return out
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit area-weighted outward vertex normals of closed meshes (..., V, 3) sharing ``faces`` (F, 3).
-
-    Outward whichever way the faces are wound: the sign of the enclosed volume decides.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    a = v[..., f[:, 0], :]
-    face_n = np.cross(v[..., f[:, 1], :] - a, v[..., f[:, 2], :] - a)
-    volume = np.einsum("...fk,...fk->...", face_n, a)
-    face_n = face_n * np.where(volume < 0, -1.0, 1.0)[..., None, None]
-    n_vertices, n_faces = v.shape[-2], len(f)
-    incidence = sp.csr_matrix((np.ones(3 * n_faces), (f.reshape(-1), np.repeat(np.arange(n_faces), 3))),
-                              shape=(n_vertices, n_faces))
-    batch = face_n.reshape(-1, n_faces, 3)
-    columns = np.ascontiguousarray(batch.transpose(1, 0, 2).reshape(n_faces, -1))
-    summed = np.asarray(incidence @ columns).reshape(n_vertices, -1, 3).transpose(1, 0, 2).reshape(v.shape)
-    length = np.linalg.norm(summed, axis=-1, keepdims=True)
-    return summed / np.maximum(length, 1e-12)
 
 
 def clothe(vertices: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
