@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -84,9 +85,16 @@ class Chain:
     parents: np.ndarray  # (C,) index within the chain, -1 for the root
     levels: tuple
     below: tuple  # per chain joint: the levels of its descendants, as (joints, parents) index arrays
+    moved: tuple  # per chain joint: it and its descendants, the joints a turn of it changes
 
     @classmethod
     def of(cls, skeleton: Skeleton, joints: Sequence[int]) -> Chain:
+        """The chain of ``joints`` (built once per skeleton and joint set: IK asks for the same few)."""
+        return _chain_of(skeleton, tuple(int(j) for j in joints))
+
+    @classmethod
+    def build(cls, skeleton: Skeleton, joints: Sequence[int]) -> Chain:
+        """The chain of ``joints``, made anew (:meth:`of` keeps the chains made)."""
         keep: set[int] = set()
         for j in joints:
             j = int(j)
@@ -109,7 +117,10 @@ class Chain:
                 if hit.any():
                     per_level.append((level[hit], pars[hit]))
             below.append(tuple(per_level))
-        return cls(joints=order, rest=skeleton.rest[order], parents=parents, levels=levels, below=tuple(below))
+        moved = tuple(np.concatenate([[c], *(level for level, _ in per_level)]).astype(np.int64)
+                      for c, per_level in enumerate(below))
+        return cls(joints=order, rest=skeleton.rest[order], parents=parents, levels=levels, below=tuple(below),
+                   moved=moved)
 
     def index(self, joint: int) -> int:
         """Position of skeleton ``joint`` within the chain (-1 when it is not in the chain)."""
@@ -126,6 +137,10 @@ class Chain:
         """Positions (T, C, 3) with the pelvis at ``root`` (T, 3), as :func:`fk` places them."""
         return g_pos - self.rest[0] + root.reshape(-1, 1, 3)
 
+    def placed_joint(self, g_pos: np.ndarray, root: np.ndarray, c: int) -> np.ndarray:
+        """Chain joint ``c``'s positions (T, 3) alone, as :meth:`placed` gives them."""
+        return g_pos[:, c] - self.rest[0] + root.reshape(-1, 3)
+
     def turned(self, c: int, rot_c: np.ndarray, rot: np.ndarray, g_rot: np.ndarray, g_pos: np.ndarray) -> None:
         """Forward kinematics redone, in place, after chain joint ``c``'s local rotation became ``rot_c``
         (B, 3, 3): ``g_rot``/``g_pos`` (B, C, ...) hold the results for the local rotations ``rot``;
@@ -140,6 +155,22 @@ class Chain:
             g_pos[:, joints] = np.einsum("bjik,bjk->bji", parent_rot, offset) + g_pos[:, pars]
 
 
+def joint_positions(skeleton: Skeleton, rotvec: np.ndarray, root: np.ndarray, joints: Sequence[int]) -> np.ndarray:
+    """World positions (T, len(joints), 3) of ``joints`` only, as :func:`fk` places them (the same
+    arithmetic over the joints' :class:`Chain`): a posture search over thousands of poses needs a few
+    joints, not 24."""
+    chain = Chain.of(skeleton, joints)
+    rotvec = np.asarray(rotvec, dtype=np.float64).reshape(-1, 24, 3)
+    _, _, g_pos = chain.local(rotvec)
+    placed = chain.placed(g_pos, np.asarray(root, dtype=np.float64).reshape(-1, 3))
+    return placed[:, [chain.index(j) for j in joints]]
+
+
+@lru_cache(maxsize=256)
+def _chain_of(skeleton: Skeleton, joints: tuple[int, ...]) -> Chain:
+    return Chain.build(skeleton, joints)
+
+
 def _depth(parents: np.ndarray, joint: int) -> int:
     depth = 0
     while parents[joint] >= 0:
@@ -149,7 +180,12 @@ def _depth(parents: np.ndarray, joint: int) -> int:
 
 def point_on(g_rot: np.ndarray, g_pos: np.ndarray, joint: int, offset: np.ndarray) -> np.ndarray:
     """World position (T, 3) of a point fixed to ``joint``, ``offset`` from it in the rest frame."""
-    return g_pos[:, joint] + np.einsum("tij,j->ti", g_rot[:, joint], np.asarray(offset, dtype=np.float64))
+    return _on(g_rot[:, joint], g_pos[:, joint], offset)
+
+
+def _on(rotation: np.ndarray, position: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """:func:`point_on` from one joint's world rotations (T, 3, 3) and positions (T, 3)."""
+    return position + np.einsum("tij,j->ti", rotation, np.asarray(offset, dtype=np.float64))
 
 
 def clip_to_limits(skeleton: Skeleton, rotvec: np.ndarray, joints: Sequence[int]) -> np.ndarray:
@@ -270,8 +306,8 @@ def polish(
     at = [chain.index(e.joint) for e in effectors]
 
     def residual_of(g_rot: np.ndarray, g_pos: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        g_pos = chain.placed(g_pos, root[frames])
-        res = [np.sqrt(e.weight) * (point_on(g_rot, g_pos, c, e.offset) - e.target[frames]) for e, c in zip(effectors, at)]
+        res = [np.sqrt(e.weight) * (_on(g_rot[:, c], chain.placed_joint(g_pos, root[frames], c), e.offset) - e.target[frames])
+               for e, c in zip(effectors, at)]
         for e, c in zip(effectors, at):
             if e.rotation is not None:  # two columns of the rotation: its axes' directions
                 res.append(np.sqrt(e.rotation_weight) * (g_rot[:, c, :, :2] - e.rotation[frames][:, :, :2]).reshape(-1, 6))
@@ -291,16 +327,20 @@ def polish(
             return np.stack(out)
         rot, g_rot, g_pos = chain.local(current)
         rows = np.tile(frames, 3)
+        tiled_rot, base_rot, base_pos = np.tile(rot, (3, 1, 1, 1)), np.tile(g_rot, (3, 1, 1, 1)), np.tile(g_pos, (3, 1, 1))
+        turned_rot, turned_pos = base_rot.copy(), base_pos.copy()
         out = []
         for joint in joints:  # its three axes at once; only the joint and what hangs below it move
-            turned_rot, turned_pos = np.tile(g_rot, (3, 1, 1, 1)), np.tile(g_pos, (3, 1, 1))
             c = chain.index(joint)
             if c >= 0:
                 rv = np.repeat(current[None, :, joint], 3, axis=0)
                 for axis in range(3):
                     rv[axis, :, axis] += eps
-                chain.turned(c, axis_angle_to_matrix(rv.reshape(-1, 3)), np.tile(rot, (3, 1, 1, 1)), turned_rot, turned_pos)
+                chain.turned(c, axis_angle_to_matrix(rv.reshape(-1, 3)), tiled_rot, turned_rot, turned_pos)
             out.append(residual_of(turned_rot, turned_pos, rows).reshape(3, frames.size, -1))
+            if c >= 0:  # back to the unturned chain for the next joint
+                moved = chain.moved[c]
+                turned_rot[:, moved], turned_pos[:, moved] = base_rot[:, moved], base_pos[:, moved]
         return np.concatenate(out)
 
     eps = 1e-5

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoilgen.sources.procedural.gaitcycle import LEG_REACH
-from hoilgen.sources.procedural.ik import Skeleton, clip_to_limits, fk
+from hoilgen.sources.procedural.ik import Skeleton, clip_to_limits, joint_positions
 from hoilgen.sources.procedural.motion import root_rotvec, set_spine
 
 STAND_FLEX = 0.0005  # a standing pelvis sits this much below straight legs (≈4° knee flexion on a 0.85 m leg)
@@ -75,9 +75,9 @@ def posture_table(skeleton: Skeleton, stand_height: float, sole_drop: float, pal
     pose[:, 0] = root_rotvec(np.zeros(drop.size), pitch)
     set_spine(pose, spine)
     pelvis = np.stack([hip_x, np.zeros_like(hip_x), pelvis_z0 - drop], axis=1)
-    _, joints = fk(skeleton, clip_to_limits(skeleton, pose, (3, 6, 9)), pelvis)
-    shoulder = 0.5 * (joints[:, 16] + joints[:, 17])[:, [0, 2]]
-    head = joints[:, 15][:, [0, 2]]
+    joints = joint_positions(skeleton, clip_to_limits(skeleton, pose, (3, 6, 9)), pelvis, (15, 16, 17))
+    shoulder = 0.5 * (joints[:, 1] + joints[:, 2])[:, [0, 2]]
+    head = joints[:, 0][:, [0, 2]]
     mass_x = 0.45 * hip_x + 0.35 * 0.5 * (hip_x + shoulder[:, 0]) + 0.2 * knee_x
     ok = (span <= LEG_REACH * (thigh + shin) + 1e-6) & (shin_lean <= np.deg2rad(MAX_SHIN_LEAN)) & (hip_flex <= np.deg2rad(115.0))
     ok &= np.abs(mass_x - 0.05) <= 0.13

@@ -16,7 +16,7 @@ import numpy as np
 from hoilgen.geometry import rotation_about
 from hoilgen.sources.procedural.compose import FeetPlan, Intent, Motion, Plan, realise
 from hoilgen.sources.procedural.gait import foot_rotation, reachable_height
-from hoilgen.sources.procedural.ik import clip_to_limits, fk
+from hoilgen.sources.procedural.ik import clip_to_limits, fk, joint_positions
 from hoilgen.sources.procedural.motion import ease, forward_of, left_of, root_rotvec, set_spine, smooth, wander
 from hoilgen.sources.procedural.staging import UP, Setting, grip_on, pose_matrix, spot_world, walk_path
 from hoilgen.sources.procedural.subject import Subject
@@ -51,8 +51,8 @@ def _shoulders(subject: Subject, pelvis: np.ndarray, root: np.ndarray, spine: np
     pose = np.zeros((len(pelvis), 24, 3))
     pose[:, 0] = root
     set_spine(pose, spine)
-    _, joints = fk(subject.skeleton, clip_to_limits(subject.skeleton, pose, (3, 6, 9)), pelvis)
-    return 0.5 * (joints[:, 16] + joints[:, 17])
+    joints = joint_positions(subject.skeleton, clip_to_limits(subject.skeleton, pose, (3, 6, 9)), pelvis, (16, 17))
+    return 0.5 * (joints[:, 0] + joints[:, 1])
 
 
 def _reach_lean(subject: Subject, pelvis: np.ndarray, root: np.ndarray, grips: np.ndarray, share: float = 0.85) -> float:
