@@ -161,7 +161,9 @@ def lbs(arrays: LbsArrays, coeffs: np.ndarray, rotations: np.ndarray) -> tuple[n
     shapedirs = arrays.shapedirs[:n_coeffs]
     vertices = np.empty((batch, arrays.num_vertices, 3), dtype=dtype)
     for b in range(batch):
-        shaped = arrays.template + (coeffs[b] @ shapedirs).reshape(3, -1) if n_coeffs else arrays.template
+        if b == 0 or coeffs[b].tobytes() != coeffs[b - 1].tobytes():  # a sequence's frames share one shape
+            base = arrays.template + (coeffs[b] @ shapedirs).reshape(3, -1) if n_coeffs else arrays.template
+        shaped = base
         if correctives is not None:
             shaped = shaped + correctives[b].reshape(3, -1)
         vertices[b] = skin_frame(shaped, arrays.weights, transforms[b]).T
