@@ -4,6 +4,11 @@ Measured side by side in one run: 64 frames in float64 and float32, one frame al
 64 frames with SMPL-size pose correctives switched on (what skipping zero ``posedirs`` saves),
 and the ``smplx`` package (PyTorch) on the same model file when it is installed.
 Target: <= 1 ms per frame for 64-frame batches on 2 cores.
+
+Posing as the render does it (``render.pose_frames``: LBS in batches of 32, vertex normals, the
+clothed surface) per frame on procedural BEHAVE sequences, and vertex normals alone beside their
+definition (the sparse incidence product, ``tests/helpers/normals.py``) on the same 32 posed
+frames, interleaved, with a check that both give the same bytes.
 """
 
 from __future__ import annotations
@@ -17,9 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hoilgen import render
 from hoilgen.body import load_body_model
 from hoilgen.body.loading import open_body_file
+from hoilgen.body.normals import vertex_normals
+from hoilgen.plan import RenderConfig
+from hoilgen.sources.procedural.source import ProceduralSource
 from tests.helpers.body_files import random_model, write_npz, write_pkl
+from tests.helpers.normals import reference_normals
 
 BATCH = 64
 
@@ -58,6 +68,37 @@ def _smplx_forward(pkl: Path, pose: np.ndarray, betas: np.ndarray) -> dict[str, 
 
         fns[name] = run
     return fns
+
+
+def _posing(quick: bool) -> dict:
+    """Per-frame cost of the render's posing and of vertex normals (see the module docstring)."""
+    source, config = ProceduralSource("behave", seed=1), RenderConfig(dataset="behave", seed=1)
+    sequences = []
+    for ref in [source.ref(i) for i in range(2 if quick else 6)]:
+        frames = list(source.frames(ref))
+        sequences.append((frames, render.sequence_outfit(config, ref, frames[0].body.gender)))
+    models = render.BodyModels("open")
+    n_frames = sum(len(frames) for frames, _ in sequences)
+
+    def pose_all() -> None:
+        for frames, outfit in sequences:
+            for _ in render.pose_frames(frames, models, outfit):
+                pass
+
+    model = models(sequences[0][0][0])
+    batch = sequences[0][0][:32]
+    posed = model.forward(np.stack([f.body.pose for f in batch]), batch[0].body.betas[None],
+                          np.stack([f.body.transl for f in batch])).vertices
+    t = _interleaved({"posing": pose_all, "normals": lambda: vertex_normals(posed, model.faces),
+                      "normals_sparse_product": lambda: reference_normals(posed, model.faces)}, 3 if quick else 10)
+    return {
+        "posing_frames": n_frames,
+        "posing_per_frame_ms": [round(t["posing"][k] * 1e3 / n_frames, 3) for k in range(2)],
+        "normals_per_frame_ms": [round(t["normals"][k] * 1e3 / len(posed), 3) for k in range(2)],
+        "normals_sparse_product_per_frame_ms": [round(t["normals_sparse_product"][k] * 1e3 / len(posed), 3) for k in range(2)],
+        "normals_speedup_vs_sparse_product": round(t["normals_sparse_product"][0] / t["normals"][0], 2),
+        "normals_same_bytes": vertex_normals(posed, model.faces).tobytes() == reference_normals(posed, model.faces).tobytes(),
+    }
 
 
 def run(quick: bool) -> dict:
@@ -110,4 +151,6 @@ def run(quick: bool) -> dict:
         result["smplx_torch_lbs64_float64_ms"] = [ms("smplx_float64", 0), ms("smplx_float64", 1)]
         result["speedup_vs_smplx_float64"] = round(t["smplx_float64"][0] / t["float64"][0], 2)
         result["speedup_vs_smplx_float32"] = round(t["smplx_float32"][0] / t["float32"][0], 2)
+    if open_body_file().is_file():
+        result["render_posing"] = _posing(quick)
     return result

@@ -14,7 +14,9 @@ for the mesh measures:
   the pelvis (vehicles carry the whole body fast; the body-relative figure is the physiological one).
 - ``feet_on_ground``: for frames on foot, the lowest foot vertex (median and worst, metres).
 - ``motion_fps``: frames of motion made per second (planning, IK, SMPL parameters; the subject's
-  calibration and the object meshes are built once per source, not timed); ``render_fps``: the
+  calibration and the object meshes are built once per source, not timed); ``motion_ms_per_frame``: the
+  same as milliseconds a frame; ``calibration_s_per_subject``: measuring one subject (its rest and
+  seated body, the posture table) on a fresh source, best of the first two; ``render_fps``: the
   whole ``hoilgen render`` loop (motion, LBS, placement, rays, labels, shards) in one process.
 """
 
@@ -84,6 +86,7 @@ def _profile_figures(source, model, n_sequences: int, per_sequence: int) -> dict
         "frames": made,
         "sampled_frames_with_object": object_frames,
         "motion_fps": round(made / max(seconds, 1e-9), 1),
+        "motion_ms_per_frame": round(1e3 * seconds / max(made, 1), 3),
         "contact_share": round(contact_frames / max(object_frames, 1), 3),
         "region_share": {k: round(v / max(contact_frames, 1), 3) for k, v in regions.items()},
         "penetration_m": {"max": round(float(d.max()), 4), "p95": round(float(np.percentile(d, 95)), 4),
@@ -98,6 +101,16 @@ def _profile_figures(source, model, n_sequences: int, per_sequence: int) -> dict
 def _activity(source, ref) -> str:
     own = source.sources[ref.dataset] if isinstance(source, MixSource) else source
     return own.plan(own.index_of(ref)).activity
+
+
+def _calibration_seconds(name: str, model) -> float:
+    source = ProceduralSource(name, seed=1, body_model=model)
+    times = []
+    for index in range(min(2, len(source.profile.subjects))):
+        start = time.perf_counter()
+        source.subject(index)
+        times.append(time.perf_counter() - start)
+    return round(min(times), 3)
 
 
 def _render_fps(dataset: str, frames: int) -> float:
@@ -119,6 +132,8 @@ def run(quick: bool) -> dict:
     for name in list(PROFILES) + ["mix"]:
         source = MixSource(seed=1, body_model=model) if name == "mix" else ProceduralSource(name, seed=1, body_model=model)
         figures = _profile_figures(source, model, n_sequences, per_sequence)
+        if name != "mix":
+            figures["calibration_s_per_subject"] = _calibration_seconds(name, model)
         figures["render_fps"] = _render_fps(name, render_frames)
         out["profiles"][name] = figures
     every = out["profiles"].values()
