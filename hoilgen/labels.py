@@ -7,8 +7,12 @@ The decision is exact and computed only where it can matter: query vertices insi
 mesh's bounding box grown by the threshold, against the triangles inside the queries' box; the
 nearest triangle centroid (a KD-tree query) settles most vertices at once (a centroid lies on its
 triangle; no triangle is nearer than its centroid minus its bounding radius), and only the rest get
-exact point-to-triangle distances. In float64, the same on both ray-casting backends; measured
-beside Open3D's ``compute_distance`` on the same frames in ``tests/bench/render.py``.
+exact point-to-triangle distances. In float64, the same on both ray-casting backends;
+``tests/test_contact_exact.py`` checks it against brute force (every point against every triangle
+that can be within the threshold) on procedural frames of five profiles and on hostile geometry.
+Measured beside Open3D's ``compute_distance`` on the same frames, and alone per direction, in
+``tests/bench/render.py`` (``contact_ms_per_frame``; the README's Benchmarks section says where the
+time goes).
 
 Vertex -> face rule: a face is in contact when at least two of its three vertices are (majority).
 Measured against the exact 5 cm surface band (area of each face within 5 cm of the other mesh,

@@ -15,7 +15,9 @@
   while another process used a core would flatter the renders).
 - ``contact``: the two exact contact methods on the same frames: numpy point-triangle distances over
   KD-tree candidates (what the renderer uses) and Open3D ``compute_distance`` on per-mesh scenes
-  (a separate scene per mesh, so casting and distances share each BVH).
+  (a separate scene per mesh, so casting and distances share each BVH); both means include building
+  and casting the frame's BVH. ``without_bvh_median`` is the renderer's contact alone (and each of its
+  two directions), per frame: the median over the frames of each frame's best of three rounds.
 - ``trimesh``: a straightforward pipeline on a few of the frames: one trimesh mesh of human, object,
   ground and background boxes, ``mesh.ray.intersects_location`` and ``trimesh.proximity.closest_point``
   over all vertices both ways.
@@ -146,6 +148,25 @@ def _contact_numpy(g: Scene, threshold: float) -> tuple[np.ndarray, np.ndarray]:
     return vertex_contact(g, threshold)
 
 
+def _contact_alone_ms(frames: list[Scene], threshold: float, rounds: int) -> dict:
+    """Per-frame milliseconds (median over ``frames``, each frame's best of ``rounds``) of
+    :func:`vertex_contact` alone and of its two directions, interleaved frame by frame so that a
+    load change hits all three alike."""
+    calls = {
+        "vertex_contact": lambda g: vertex_contact(g, threshold),
+        "human_to_object": lambda g: labels.within_distance(g.human_vertices, g.object_vertices, g.object_faces, threshold),
+        "object_to_human": lambda g: labels.within_distance(g.object_vertices, g.human_vertices, g.human_faces, threshold),
+    }
+    best = {name: [math.inf] * len(frames) for name in calls}
+    for _ in range(rounds):
+        for i, g in enumerate(frames):
+            for name, call in calls.items():
+                start = time.perf_counter()
+                call(g)
+                best[name][i] = min(best[name][i], time.perf_counter() - start)
+    return {name: round(1e3 * statistics.median(times), 2) for name, times in best.items()}
+
+
 def _trimesh_frame(g: Scene, threshold: float) -> None:
     import trimesh
 
@@ -260,6 +281,7 @@ def run(quick: bool) -> dict:
         for g in sample:
             _contact_open3d(g, config.contact_threshold)
         open3d_s = (time.perf_counter() - t) / max(len(sample), 1)
+        contact_alone = _contact_alone_ms(sample, config.contact_threshold, rounds=1 if quick else 3)
 
         k = 2 if quick else 4
         t = time.perf_counter()
@@ -308,7 +330,8 @@ def run(quick: bool) -> dict:
             "ratio_wall_2_workers_to_floor_2_processes": round(wall_fps[2][2 * n_frames] / floor2, 3),
             "contact_ms_per_frame": {"numpy_kdtree_plus_combined_bvh": round(1e3 * numpy_s, 2),
                                      "open3d_per_mesh_scenes": round(1e3 * open3d_s, 2),
-                                     "identical_labels_on_8_frames": bool(agree)},
+                                     "identical_labels_on_8_frames": bool(agree),
+                                     "without_bvh_median": contact_alone, "frames": len(sample)},
             "trimesh_pipeline_fps": round(trimesh_fps, 3),
             "speedup_vs_trimesh": {"wall_workers_1": round(wall_fps[1][n_frames] / trimesh_fps, 1),
                                    "marginal_workers_2": round(marginal[2] / trimesh_fps, 1)},
