@@ -258,6 +258,18 @@ def open_sensor(config: RenderConfig) -> sensors.Sensor:
                                   azimuth_step_deg=config.azimuth_step)
 
 
+def resolve_backend(backend: str) -> str:
+    """``auto`` -> the primary ray-casting backend that imports here; a named one must import."""
+    available = raycast.available_backends()
+    if backend == "auto":
+        if not available:
+            raise UserError("no ray-casting backend can be imported (neither open3d nor embreex)")
+        return available[0]
+    if backend not in available:
+        raise UserError(f"--backend {backend} cannot be imported here; available: {', '.join(available) or 'none'}")
+    return backend
+
+
 def open_source(config: RenderConfig) -> Source:
     """The source a configuration renders: the dataset's reader under ``root``, else procedural."""
     return registry.open_source(config.dataset, root=config.root, body_model=config.body_model, seed=config.seed,

@@ -5,9 +5,10 @@ Shard ``i`` of a render is written to ``OUT/shard-{i:05d}.zarr``; part ``K/N`` r
 under its final name only when complete (:class:`hoilgen.shards.ShardWriter`), so after an
 interruption (even SIGKILL) ``--resume`` keeps every complete shard that validates and carries
 this render's settings, removes partial ones, and renders the rest: the result is exactly what an
-uninterrupted run gives. Workers are ``spawn``-ed processes (Open3D hangs across ``fork``), or,
-with ``--executor ray``, Ray tasks (:mod:`hoilgen.ray_executor`); either way a shard's bytes depend
-only on the configuration and its index. ``--out`` may be an object-store URL: the same rules over a
+uninterrupted run gives. ``--workers W`` renders in this process and ``W - 1`` ``spawn``-ed ones
+(Open3D hangs across ``fork``; :mod:`hoilgen.worker_pool`), started before the planning so their
+start-up overlaps it; ``--executor ray`` runs Ray tasks (:mod:`hoilgen.ray_executor`). Either way a
+shard's bytes depend only on the configuration and its index. ``--out`` may be an object-store URL: the same rules over a
 bucket prefix (:mod:`hoilgen.bucket_out`), without the locks.
 
 The output folder:
@@ -17,8 +18,8 @@ The output folder:
   no stale lock): a whole render holds ``OUT/.hoil-render.lock`` exclusively; part ``K/N`` holds it shared
   plus ``OUT/.hoil-render-part-K-of-N.lock`` exclusively, and refuses to run beside a part of another
   ``N`` (their shards overlap). So parts of one array run side by side, a second render of the same
-  part or a whole render beside any part ends in one line. Workers inherit the locks: a killed parent's
-  folder stays locked until its last worker has gone.
+  part or a whole render beside any part ends in one line. Workers get the locks' descriptors before their
+  first shard: a killed parent's folder stays locked until its last worker has gone.
 * hoilgen deletes only what it wrote: a ``shard-NNNNN.zarr`` folder whose ``zarr.json`` says format
   ``hoil-shard`` and that holds only a shard's files, or its own ``.shard-NNNNN.zarr.PID-TOKEN.partial``
   (``.replaced``: an old shard moved aside during a swap). Anything else there, or any symbolic link,
@@ -35,40 +36,33 @@ The output folder:
 from __future__ import annotations
 
 import contextlib
-import errno
 import fcntl
-import multiprocessing
+import math
 import os
-import queue
 import re
 import shutil
-import signal
 import tempfile
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from functools import partial
-from multiprocessing import reduction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hoilgen import __version__, bucket_out, raycast, render, storage
+from hoilgen import __version__, bucket_out, render, storage
 from hoilgen.errors import Interrupted, UserError
-from hoilgen.plan import RenderConfig, RunOptions, ShardPlan, open_sensor, open_source, plan_shards
-from hoilgen.sensors import Sensor
+from hoilgen.plan import RenderConfig, RunOptions, ShardPlan, open_sensor, open_source, plan_shards, resolve_backend
 from hoilgen.shard_names import format_in, parse, shard_holds, shard_name
 from hoilgen.shards import FORMAT, json_ready, open_shard, validate_shard
 from hoilgen.sources.base import Source
-from hoilgen.threads import THREAD_VARIABLES
+from hoilgen.worker_pool import Renderer, ShardTask, WorkerPool
+from hoilgen.worker_pool import child_environment as _child_environment  # noqa: F401  (tests/bench/render.py)
 
 LOCK_NAME = ".hoil-render.lock"
 PART_LOCK_PATTERN = re.compile(r"^\.hoil-render-part-(\d+)-of-(\d+)\.lock$")
-STOP_SECONDS = 5.0  # how long stopped workers get before they are killed
-PROGRESS_EVERY = 16  # frames between progress messages from a worker
 
 
 @dataclass
@@ -88,18 +82,6 @@ class RenderSummary:
     @property
     def frames_per_second(self) -> float:
         return self.rendered / self.elapsed if self.elapsed > 0 else 0.0
-
-
-@dataclass(frozen=True)
-class ShardTask:
-    """One shard for one worker: everything needed to render it from scratch in a fresh process."""
-
-    config: RenderConfig
-    sensor: dict[str, Any]
-    plan: ShardPlan
-    path: storage.Target
-    generator: dict[str, Any]
-    replace: bool = False  # a shard of an earlier render is at ``path``: swap it out once this one is complete
 
 
 def generator_attr(config: RenderConfig, plan: ShardPlan, n_shards: int) -> dict[str, Any]:
@@ -125,8 +107,20 @@ def run_render(
     as frames finish (kept shards count at once). An :class:`Interrupted` raised inside (see
     :func:`hoilgen.console.interruptible`) stops the workers and comes back saying how far the render got."""
     start = time.perf_counter()
+    with _pool(config, options) as pool:  # started first: the workers prepare while this process plans
+        return _render(config, options, on_progress, on_start, pool, start)
+
+
+def _render(
+    config: RenderConfig,
+    options: RunOptions,
+    on_progress: Callable[[int], None] | None,
+    on_start: Callable[[int], None] | None,
+    pool: WorkerPool | None,
+    start: float,
+) -> RenderSummary:
     sensor = open_sensor(config)
-    config = replace(config, backend=_resolve_backend(config.backend))
+    config = replace(config, backend=resolve_backend(config.backend))
     source = open_source(config)
     plans = plan_shards(source.sequences(), config.frames, config.shard_size)
     if not plans:
@@ -141,6 +135,8 @@ def run_render(
         if options.executor == "ray":
             out = out.resolve()  # Ray workers need not share this process's working directory
     with _render_lock(out, k, n) if bucket is None else contextlib.nullcontext(_Locks([])) as lock:
+        if pool is not None:
+            pool.hand_locks(lock.fds)
         shards = (_claim_leftovers(out, k, n, options) if bucket is None
                   else bucket_out.claim_leftovers(bucket, k, n, options))
         kept = _keep_complete(out, mine, generators) if options.resume else set()
@@ -155,7 +151,7 @@ def run_render(
         remove_partials = (partial(_remove_partials, out) if bucket is None
                            else partial(bucket_out.remove_partials, bucket))
         try:
-            stats = _run_tasks(tasks, options, on_progress, source, lock, finished)
+            stats = _run_tasks(tasks, options, on_progress, source, pool, finished)
         except BaseException as exc:
             remove_partials({p.index for p in todo})
             if isinstance(exc, Interrupted):
@@ -204,18 +200,6 @@ def _interrupted_line(out: storage.Target, done: int, total: int, overwrite: boo
     return f"interrupted: {done} of {total} shards complete in {out}; rerun with --resume to continue"
 
 
-def _resolve_backend(backend: str) -> str:
-    """``auto`` -> the primary backend that imports here; a named one must import."""
-    available = raycast.available_backends()
-    if backend == "auto":
-        if not available:
-            raise UserError("no ray-casting backend can be imported (neither open3d nor embreex)")
-        return available[0]
-    if backend not in available:
-        raise UserError(f"--backend {backend} cannot be imported here; available: {', '.join(available) or 'none'}")
-    return backend
-
-
 def _prepare_out(out: Path) -> Path:
     """Create ``out`` if needed and prove it is writable; a clear error otherwise."""
     out = Path(out)
@@ -231,23 +215,15 @@ def _prepare_out(out: Path) -> Path:
 
 
 class _Locks:
-    """Open, ``flock``-ed lock files. Pickled into a spawned worker they are inherited (not reopened):
-    the lock lasts until the last process of the render has exited."""
+    """Open, ``flock``-ed lock files (their descriptors go to the workers too: :meth:`WorkerPool.hand_locks`)."""
 
     def __init__(self, fds: list[int]) -> None:
         self.fds = fds
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _inherit_locks, (tuple(reduction.DupFd(fd) for fd in self.fds),)
 
     def close(self) -> None:
         for fd in self.fds:
             os.close(fd)
         self.fds = []
-
-
-def _inherit_locks(handles: tuple[Any, ...]) -> _Locks:
-    return _Locks([h.detach() for h in handles])
 
 
 @contextlib.contextmanager
@@ -422,180 +398,37 @@ def _run_tasks(
     options: RunOptions,
     on_progress: Callable[[int], None] | None,
     source: Source,
-    locks: _Locks,
+    pool: WorkerPool | None,
     finished: list[int],
 ) -> list[render.ShardStats]:
-    """Render every task: as Ray tasks (``--executor ray``, :mod:`hoilgen.ray_executor`); in this process
-    (with its already open ``source``) for one worker; else in ``spawn``-ed worker processes that take
-    shards from a queue (a slow shard holds up no other) and inherit ``locks``. The position of each task
-    done is appended to ``finished``. However this ends (error, signal), no worker is left running."""
+    """Render every task: as Ray tasks (``--executor ray``, :mod:`hoilgen.ray_executor`); else in this process
+    (with its already open ``source``), beside the ``pool``'s workers if there is one. The position of each
+    task done is appended to ``finished``."""
     if not tasks:
         return []
     if options.executor == "ray":
         from hoilgen import ray_executor  # Ray is an optional extra, and heavy to import
 
         return ray_executor.run_on_ray(tasks, options.ray_address, on_progress, finished)
-    workers = options.workers
-    if workers == 1 or len(tasks) == 1:
-        renderer = Renderer(tasks[0].config, source)
-        stats = []
-        for task in tasks:
-            stats.append(renderer(task, on_progress))
-            finished.append(len(stats) - 1)
-        return stats
-    context = multiprocessing.get_context("spawn")
-    todo, done = context.Queue(), context.Queue()
-    todo.cancel_join_thread()  # never wait at exit to hand tasks to workers that are gone
-    for item in enumerate(tasks):
-        todo.put(item)
-    n = min(workers, len(tasks))
-    for _ in range(n):
-        todo.put(None)
-    processes: list[Any] = []
-    results: dict[int, render.ShardStats] = {}
-    try:
-        with _child_environment():
-            for _ in range(n):
-                process = context.Process(target=_worker_loop, args=(todo, done, os.getpid(), locks), daemon=True)
-                process.start()
-                processes.append(process)
-        while len(results) < len(tasks):
-            try:
-                kind, payload = done.get(timeout=1.0)
-            except queue.Empty:
-                dead = [p for p in processes if p.exitcode not in (None, 0)]
-                if dead:
-                    raise RuntimeError(f"a render worker died (exit status {dead[0].exitcode})") from None
-                if all(p.exitcode is not None for p in processes):
-                    raise RuntimeError("the render workers stopped before every shard was reported") from None
-                continue
-            if kind == "progress" and on_progress:
-                on_progress(payload)
-            elif kind == "done":
-                index, stats = payload
-                results[index] = stats
-                finished.append(index)
-            elif kind == "error":
-                raise payload
-        for process in processes:
-            process.join()
-    finally:
-        _stop(processes)
-        todo.close()
-        done.close()
-    return [results[i] for i in range(len(tasks))]
+    renderer = Renderer(tasks[0].config, source)
+    if pool is not None:
+        return pool.run(tasks, renderer, on_progress, finished)
+    stats = []
+    for task in tasks:
+        stats.append(renderer(task, on_progress))
+        finished.append(len(stats) - 1)
+    return stats
 
 
-def _stop(processes: list[Any]) -> None:
-    """Terminate (SIGTERM) the processes still alive; kill those that have not exited after :data:`STOP_SECONDS`."""
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    deadline = time.monotonic() + STOP_SECONDS
-    for process in processes:
-        process.join(max(0.0, deadline - time.monotonic()))
-        if process.is_alive():
-            process.kill()
-            process.join()
+def spawned_workers(config: RenderConfig, options: RunOptions) -> int:
+    """How many processes ``--workers W`` spawns beside this one: ``W - 1``, fewer when this part has fewer
+    shards (counted from ``--frames``, an upper bound: the source may hold fewer); none for Ray (its
+    ``--workers`` is 1)."""
+    k, n = options.part
+    shards = len(range(k - 1, math.ceil(config.frames / config.shard_size), n))
+    return max(0, min(options.workers, shards) - 1)
 
 
-def _worker_loop(todo: Any, done: Any, parent: int, locks: _Locks) -> None:
-    """A worker process: render shards from ``todo`` until the sentinel, report to ``done``. It ignores
-    SIGINT (the parent stops its workers); SIGTERM, or its parent's death, make it drop its partial shard
-    and exit. ``locks`` (inherited) keep the output folder locked while it runs."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _exit_now)
-    # Locks made here (numcodecs' Blosc mutex) are then unnamed: a killed worker leaves no semaphore behind.
-    multiprocessing.set_start_method("fork", force=True)
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
-    progress = _Batched(lambda n: done.put(("progress", n)))
-    renderer: Renderer | None = None
-    while (item := todo.get()) is not None:
-        index, task = item
-        try:
-            renderer = renderer or Renderer(task.config)
-            stats = renderer(task, progress)
-        except Exception as exc:  # reported to the parent, which stops the render
-            progress.flush()
-            done.put(("error", exc))
-            return
-        progress.flush()
-        done.put(("done", (index, stats)))
-
-
-def _exit_now(signum: int, frame: Any) -> None:
-    raise SystemExit(128 + signum)
-
-
-def _watch_parent(parent: int, every: float = 0.25) -> None:
-    """Stop this process as soon as ``parent`` is no longer its parent (it died: the orphan was re-parented):
-    SIGTERM to itself, then, should that not end it within :data:`STOP_SECONDS`, an immediate exit."""
-    while os.getppid() == parent:
-        time.sleep(every)
-    os.kill(os.getpid(), signal.SIGTERM)
-    time.sleep(STOP_SECONDS)
-    os._exit(128 + signal.SIGTERM)
-
-
-@contextlib.contextmanager
-def _child_environment() -> Iterator[None]:
-    """Spawned workers start with one BLAS/OpenMP thread each (N workers on N cores, no oversubscription)
-    and with SIGINT ignored from their first instruction (a Ctrl-C during start-up prints no traceback);
-    the parent's environment and SIGINT handler are restored afterwards."""
-    saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
-    os.environ.update({k: "1" for k in THREAD_VARIABLES})
-    main = threading.current_thread() is threading.main_thread()
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
-        yield
-    finally:
-        if main and handler is not None:  # None: a handler not installed from Python, nothing to restore
-            signal.signal(signal.SIGINT, handler)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-class _Batched:
-    """Forwards frame counts in batches of :data:`PROGRESS_EVERY` (each message crosses processes)."""
-
-    def __init__(self, send: Callable[[int], None]) -> None:
-        self._send = send
-        self._count = 0
-
-    def __call__(self, n: int = 1) -> None:
-        self._count += n
-        if self._count >= PROGRESS_EVERY:
-            self.flush()
-
-    def flush(self) -> None:
-        if self._count:
-            self._send(self._count)
-            self._count = 0
-
-
-class Renderer:
-    """One process's render of one configuration: the source and body models, opened once and
-    reused for every shard the process renders (sources are deterministic, so reuse changes nothing)."""
-
-    def __init__(self, config: RenderConfig, source: Source | None = None) -> None:
-        self.config = config
-        self.source = source or open_source(config)
-        self.models = render.BodyModels(config.body_model)
-
-    def __call__(self, task: ShardTask, on_progress: Callable[[int], None] | None = None) -> render.ShardStats:
-        if task.config != self.config:
-            raise ValueError("this Renderer belongs to another configuration")
-        sensor = Sensor.from_dict(task.sensor)
-        tick = (lambda: on_progress(1)) if on_progress else None
-        try:
-            return render.render_shard(self.source, task.plan, self.config, sensor, task.path, task.generator,
-                                       tick, models=self.models, overwrite=task.replace)
-        except OSError as exc:
-            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-                raise UserError(f"disk full writing {task.path}") from None
-            if isinstance(exc, FileExistsError):
-                raise UserError(str(exc)) from None
-            raise
+def _pool(config: RenderConfig, options: RunOptions) -> WorkerPool | contextlib.nullcontext[None]:
+    spawned = spawned_workers(config, options)
+    return WorkerPool(config, spawned) if spawned else contextlib.nullcontext()

@@ -46,19 +46,17 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _wait_for_shard(proc: subprocess.Popen, out: Path, workers: int) -> set[int]:
-    """Wait until a shard is complete (and ``workers`` children run); the children's pids."""
+def _wait_for_shard(proc: subprocess.Popen, out: Path, spawned: int) -> set[int]:
+    """Wait until a shard is complete (and ``spawned`` children run: ``--workers W`` spawns W - 1 beside the
+    parent, which renders too); the children's pids."""
     deadline = time.monotonic() + 180
     children: set[int] = set()
-    while not list(out.glob("shard-*.zarr")) or len(children) < workers:
+    while not list(out.glob("shard-*.zarr")) or len(children) < spawned:
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline
-        if workers > 1:
-            children |= _children(proc.pid)
-        else:
-            children = {0}
+        children |= _children(proc.pid)
         time.sleep(0.02)
-    return children - {0}
+    return children
 
 
 def _stopped(proc: subprocess.Popen, sig: int, children: set[int], to_group: bool,
@@ -103,7 +101,7 @@ def _assert_resume_equals_clean(out: Path, tmp_path: Path) -> None:
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_every_worker_with_one_line(tmp_path, sig, status):
     out = tmp_path / "run"
-    proc = _start(out, "--workers", "2")
+    proc = _start(out, "--workers", "3")
     children = _wait_for_shard(proc, out, 2)
     code, stderr = _stopped(proc, sig, children, to_group=sig == signal.SIGINT)  # Ctrl-C reaches the group
     assert code == status, stderr
@@ -118,7 +116,7 @@ def test_a_signal_stops_every_worker_with_one_line(tmp_path, sig, status):
 def test_ctrl_c_with_one_worker_prints_the_line(tmp_path):
     out = tmp_path / "run"
     proc = _start(out)
-    _wait_for_shard(proc, out, 1)
+    _wait_for_shard(proc, out, 0)
     code, stderr = _stopped(proc, signal.SIGINT, set(), to_group=True)
     assert code == 130, stderr
     stderr = visible(stderr)
@@ -129,7 +127,7 @@ def test_ctrl_c_with_one_worker_prints_the_line(tmp_path):
 @pytest.mark.slow
 def test_workers_of_a_killed_parent_stop(tmp_path):
     out = tmp_path / "run"
-    proc = _start(out, "--workers", "2")
+    proc = _start(out, "--workers", "3")
     children = _wait_for_shard(proc, out, 2)
     assert len(children) >= 2
     os.kill(proc.pid, signal.SIGKILL)
@@ -180,7 +178,7 @@ def test_ctrl_c_stops_a_ray_render_with_one_line(tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "run"
     proc = _start(out, "--executor", "ray")
-    _wait_for_shard(proc, out, 1)
+    _wait_for_shard(proc, out, 0)
     code, stderr = _stopped(proc, signal.SIGINT, set(), to_group=True, within=60)  # Ray's shutdown takes seconds
     stderr = visible(stderr)
     assert code == 130, stderr[-3000:]
