@@ -212,7 +212,7 @@ def render_command(
     """Render labelled LiDAR frames of people with objects into Zarr shards."""
     from tqdm import tqdm
 
-    from hoilgen.workers import run_render
+    from hoilgen.worker_pool import start_workers
 
     config = RenderConfig(
         dataset=dataset, frames=frames, beams=beams, sensor=sensor, seed=seed, shard_size=shard_size,
@@ -231,8 +231,10 @@ def render_command(
         bars.append(tqdm(total=total, unit="frame", desc="render", smoothing=0.1, leave=False))
 
     try:
-        with console.interruptible():  # Ctrl-C / SIGTERM: workers stopped, one line, exit 130 / 143
-            summary = run_render(config, options, on_progress=lambda n: bars[0].update(n), on_start=start)
+        with console.interruptible(), start_workers(config, options) as pool:  # workers first, then the heavy imports
+            from hoilgen.workers import run_render
+
+            summary = run_render(config, options, on_progress=lambda n: bars[0].update(n), on_start=start, pool=pool)
     finally:
         for bar in bars:
             bar.close()

@@ -231,7 +231,7 @@ HELP = {
     "min_points": "skip frames whose human gets fewer points",
     "root": "dataset release folder (default: procedural source)",
     "body_model": "with --root: 'open' or a folder of SMPL-family files",
-    "workers": "worker processes",
+    "workers": "rendering processes: this one and W-1 spawned workers, each taking whole shards",
     "part": "K/N: render only shards K-1, K-1+N, ... (cluster jobs)",
     "resume": "keep complete shards, redo the rest",
     "overwrite": "replace the shards already in --out",

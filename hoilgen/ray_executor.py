@@ -1,6 +1,6 @@
 """``--executor ray``: a render's shards as Ray tasks, one CPU each, on a local or a remote cluster.
 
-Each task renders one :class:`~hoilgen.worker_pool.ShardTask` from scratch (its own source and body
+Each task renders one :class:`~hoilgen.shard_renderer.ShardTask` from scratch (its own source and body
 models), so a shard's bytes are those of the local executor. A task whose worker process dies (killed,
 out of memory, its node lost) is run again by Ray, up to :data:`MAX_RETRIES` times; the retry writes a
 new partial and the dead one's is removed at the end (:func:`hoilgen.workers.run_render`). An error
@@ -23,7 +23,8 @@ from typing import Any
 
 from hoilgen import render
 from hoilgen.errors import Interrupted, UserError
-from hoilgen.worker_pool import PROGRESS_EVERY, Renderer, ShardTask
+from hoilgen.shard_renderer import Renderer, ShardTask
+from hoilgen.worker_pool import PROGRESS_EVERY
 
 try:
     import ray

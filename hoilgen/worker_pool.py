@@ -1,8 +1,10 @@
 """The local executor's processes: ``--workers W`` renders on the parent and ``W - 1`` ``spawn``-ed workers.
 
 A spawned worker spends seconds importing (zarr, scipy, Open3D) and opening its source, so the pool
-is started before the parent plans (:meth:`WorkerPool.start`) and each worker prepares its
-:class:`Renderer` while the parent checks the command, opens ``--out`` and takes its locks. Once
+is started first (:func:`start_workers`; this module imports none of the render stack, so the command
+spawns before it loads that itself) and each worker prepares its
+:class:`~hoilgen.shard_renderer.Renderer` while the parent imports, checks the command, opens ``--out``
+and takes its locks. Once
 locked, the parent hands the lock files' descriptors to every worker over its own socket
 (:meth:`WorkerPool.hand_locks`): a killed parent's folder stays locked until its last worker has gone.
 Then shards go into one queue that the parent and the workers all take from (:meth:`WorkerPool.run`),
@@ -17,7 +19,7 @@ its task, never on which process rendered it.
 from __future__ import annotations
 
 import contextlib
-import errno
+import math
 import multiprocessing
 import os
 import queue
@@ -25,57 +27,37 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from multiprocessing import reduction
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from hoilgen import render, storage
-from hoilgen.errors import UserError
-from hoilgen.plan import RenderConfig, ShardPlan, open_source, resolve_backend
-from hoilgen.sensors import Sensor
-from hoilgen.sources.base import Source
+from hoilgen.plan import RenderConfig, RunOptions, resolve_backend
 from hoilgen.threads import THREAD_VARIABLES
+
+if TYPE_CHECKING:
+    from hoilgen.render import ShardStats
+    from hoilgen.shard_renderer import Renderer, ShardTask
 
 STOP_SECONDS = 5.0  # how long stopped workers get before they are killed
 PROGRESS_EVERY = 16  # frames between progress messages from a worker
 CHECK_EVERY = 0.5  # seconds between the parent's looks at its workers' exit status while it renders
 
 
-@dataclass(frozen=True)
-class ShardTask:
-    """One shard for one worker: everything needed to render it from scratch in a fresh process."""
-
-    config: RenderConfig
-    sensor: dict[str, Any]
-    plan: ShardPlan
-    path: storage.Target
-    generator: dict[str, Any]
-    replace: bool = False  # a shard of an earlier render is at ``path``: swap it out once this one is complete
+def spawned_workers(config: RenderConfig, options: RunOptions) -> int:
+    """How many processes ``--workers W`` spawns beside this one: ``W - 1``, fewer when this part has fewer
+    shards (counted from ``--frames``, an upper bound: the source may hold fewer); none for Ray (its
+    ``--workers`` is 1)."""
+    k, n = options.part
+    shards = len(range(k - 1, math.ceil(config.frames / config.shard_size), n))
+    return max(0, min(options.workers, shards) - 1)
 
 
-class Renderer:
-    """One process's render of one configuration: the source and body models, opened once and
-    reused for every shard the process renders (sources are deterministic, so reuse changes nothing)."""
-
-    def __init__(self, config: RenderConfig, source: Source | None = None) -> None:
-        self.config = config
-        self.source = source or open_source(config)
-        self.models = render.BodyModels(config.body_model)
-
-    def __call__(self, task: ShardTask, on_progress: Callable[[int], None] | None = None) -> render.ShardStats:
-        if task.config != self.config:
-            raise ValueError("this Renderer belongs to another configuration")
-        sensor = Sensor.from_dict(task.sensor)
-        tick = (lambda: on_progress(1)) if on_progress else None
-        try:
-            return render.render_shard(self.source, task.plan, self.config, sensor, task.path, task.generator,
-                                       tick, models=self.models, overwrite=task.replace)
-        except OSError as exc:
-            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-                raise UserError(f"disk full writing {task.path}") from None
-            if isinstance(exc, FileExistsError):
-                raise UserError(str(exc)) from None
-            raise
+def start_workers(config: RenderConfig, options: RunOptions) -> WorkerPool | contextlib.nullcontext[None]:
+    """The pool of :func:`spawned_workers` workers for a render (a null context when there are none), to
+    enter before the render stack is imported: this module imports none of it, so the ``hoilgen``
+    command starts its workers before it loads zarr, scipy and Open3D itself."""
+    spawned = spawned_workers(config, options)
+    return WorkerPool(config, spawned) if spawned else contextlib.nullcontext()
 
 
 class WorkerPool:
@@ -119,14 +101,14 @@ class WorkerPool:
                     reduction.send_handle(sock, fd, process.pid)
 
     def run(self, tasks: list[ShardTask], renderer: Renderer, on_progress: Callable[[int], None] | None,
-            finished: list[int]) -> list[render.ShardStats]:
+            finished: list[int]) -> list[ShardStats]:
         """Render ``tasks`` on the workers and, with ``renderer``, in this process; the position of each task
         done is appended to ``finished``. Returns the tasks' stats in order."""
         for item in enumerate(tasks):
             self._todo.put(item)
         for _ in range(len(self._processes) + 1):  # one end-of-work mark for each worker and one for this process
             self._todo.put(None)
-        results: dict[int, render.ShardStats] = {}
+        results: dict[int, ShardStats] = {}
 
         def tick(n: int) -> None:
             if on_progress:
@@ -146,7 +128,7 @@ class WorkerPool:
             self.close()
         return [results[i] for i in range(len(tasks))]
 
-    def _collect(self, results: dict[int, render.ShardStats], finished: list[int],
+    def _collect(self, results: dict[int, ShardStats], finished: list[int],
                  on_progress: Callable[[int], None] | None, block: bool) -> None:
         """Take the workers' messages: all that wait (``block``: at least one, or a second's wait); raise a
         worker's error, or say that a worker died."""
@@ -219,7 +201,7 @@ def _worker_loop(config: RenderConfig, todo: Any, done: Any, parent: int, sock: 
         index, task = item
         try:
             if renderer is None or renderer.config != task.config:
-                renderer = Renderer(task.config)
+                renderer = _renderer(task.config)
             stats = renderer(task, progress)
         except Exception as exc:  # reported to the parent, which stops the render
             progress.flush()
@@ -233,9 +215,15 @@ def _prepared(config: RenderConfig) -> Renderer | None:
     """A renderer of ``config`` as the parent resolves it (its imports done, its source open); ``None`` when
     that fails: the parent's own checks report the reason, or the first task raises it again."""
     try:
-        return Renderer(replace(config, backend=resolve_backend(config.backend)))
+        return _renderer(replace(config, backend=resolve_backend(config.backend)))
     except Exception:
         return None
+
+
+def _renderer(config: RenderConfig) -> Renderer:
+    from hoilgen.shard_renderer import Renderer  # in the worker only: the parent's import of the pool stays light
+
+    return Renderer(config)
 
 
 def _exit_now(signum: int, frame: Any) -> None:

@@ -58,7 +58,8 @@ from hoilgen.plan import RenderConfig, RunOptions, ShardPlan, open_sensor, open_
 from hoilgen.shard_names import format_in, parse, shard_holds, shard_name
 from hoilgen.shards import FORMAT, json_ready, open_shard, validate_shard
 from hoilgen.sources.base import Source
-from hoilgen.worker_pool import Renderer, ShardTask, WorkerPool
+from hoilgen.shard_renderer import Renderer, ShardTask
+from hoilgen.worker_pool import WorkerPool, start_workers
 from hoilgen.worker_pool import child_environment as _child_environment  # noqa: F401  (tests/bench/render.py)
 
 LOCK_NAME = ".hoil-render.lock"
@@ -101,13 +102,16 @@ def run_render(
     options: RunOptions,
     on_progress: Callable[[int], None] | None = None,
     on_start: Callable[[int], None] | None = None,
+    pool: WorkerPool | None = None,
 ) -> RenderSummary:
     """Render ``config`` into ``options.out``. Once every check has passed, ``on_start(n)`` gets the
     number of frames this run covers (this part's, kept shards included); ``on_progress(n)`` is called
-    as frames finish (kept shards count at once). An :class:`Interrupted` raised inside (see
-    :func:`hoilgen.console.interruptible`) stops the workers and comes back saying how far the render got."""
+    as frames finish (kept shards count at once). ``pool``: the workers the caller started with
+    :func:`hoilgen.worker_pool.start_workers` (else they are started here, first, so they prepare while
+    this process plans). An :class:`Interrupted` raised inside (see :func:`hoilgen.console.interruptible`)
+    stops the workers and comes back saying how far the render got."""
     start = time.perf_counter()
-    with _pool(config, options) as pool:  # started first: the workers prepare while this process plans
+    with contextlib.nullcontext(pool) if pool is not None else start_workers(config, options) as pool:
         return _render(config, options, on_progress, on_start, pool, start)
 
 
@@ -418,17 +422,3 @@ def _run_tasks(
         stats.append(renderer(task, on_progress))
         finished.append(len(stats) - 1)
     return stats
-
-
-def spawned_workers(config: RenderConfig, options: RunOptions) -> int:
-    """How many processes ``--workers W`` spawns beside this one: ``W - 1``, fewer when this part has fewer
-    shards (counted from ``--frames``, an upper bound: the source may hold fewer); none for Ray (its
-    ``--workers`` is 1)."""
-    k, n = options.part
-    shards = len(range(k - 1, math.ceil(config.frames / config.shard_size), n))
-    return max(0, min(options.workers, shards) - 1)
-
-
-def _pool(config: RenderConfig, options: RunOptions) -> WorkerPool | contextlib.nullcontext[None]:
-    spawned = spawned_workers(config, options)
-    return WorkerPool(config, spawned) if spawned else contextlib.nullcontext()

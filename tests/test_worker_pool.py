@@ -4,6 +4,8 @@ handed, the parent rendering beside them, a worker's death and a user error whil
 import fcntl
 import multiprocessing
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,25 +15,13 @@ from hoilgen import workers
 from hoilgen.errors import UserError
 from hoilgen.plan import RenderConfig, RunOptions
 from hoilgen.shards import open_shard
-from hoilgen.worker_pool import WorkerPool
+from hoilgen.worker_pool import WorkerPool, spawned_workers
 
 
 def _config(**kw) -> RenderConfig:
     values = dict(dataset="behave", frames=12, shard_size=4, range_min=5.0, range_max=8.0, seed=5)
     values.update(kw)
     return RenderConfig(**values)
-
-
-def _locked(path: Path) -> bool:
-    """Whether another open file of ``path`` holds a lock (this probe opens its own)."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)
-    return False
 
 
 @pytest.mark.parametrize("workers_, frames, part, spawned", [
@@ -43,7 +33,7 @@ def _locked(path: Path) -> bool:
     (2, 24, (2, 3), 1),   # part 2/3 of six shards holds two
 ])
 def test_a_render_spawns_one_worker_fewer_than_it_runs_and_none_idle(workers_, frames, part, spawned):
-    assert workers.spawned_workers(_config(frames=frames), RunOptions(out=Path("out"), workers=workers_, part=part)) == spawned
+    assert spawned_workers(_config(frames=frames), RunOptions(out=Path("out"), workers=workers_, part=part)) == spawned
 
 
 def test_a_worker_holds_the_locks_it_was_handed_until_it_stops(tmp_path):
@@ -53,8 +43,8 @@ def test_a_worker_holds_the_locks_it_was_handed_until_it_stops(tmp_path):
     with WorkerPool(_config(), 1) as pool:
         pool.hand_locks([fd])
         os.close(fd)  # the parent lets go: the worker's duplicate keeps the file locked
-        assert _locked(path)
-    assert not _locked(path)
+        assert workers._locked(path)
+    assert not workers._locked(path)
     assert not multiprocessing.active_children()
 
 
@@ -97,3 +87,13 @@ def test_a_user_error_while_the_workers_start_stops_them_with_one_line(tmp_path)
         workers.run_render(_config(), RunOptions(out=out, workers=2))
     assert not multiprocessing.active_children()
     assert out.read_text() == "not a folder"
+
+
+def test_the_command_can_start_its_workers_before_it_loads_the_render_stack():
+    """``hoilgen render`` imports the pool first (to spawn early): that import loads no zarr, scipy or Open3D."""
+    code = ("import sys, hoilgen.cli, hoilgen.worker_pool\n"
+            "print(' '.join(sorted({m.split('.')[0] for m in sys.modules} & {'zarr', 'scipy', 'open3d', 'trimesh'})))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "", f"the pool's import pulled in: {proc.stdout.strip()}"
