@@ -8,8 +8,8 @@ this render's settings, removes partial ones, and renders the rest: the result i
 uninterrupted run gives. ``--workers W`` renders in this process and ``W - 1`` ``spawn``-ed ones
 (Open3D hangs across ``fork``; :mod:`hoilgen.worker_pool`), started before the planning so their
 start-up overlaps it; ``--executor ray`` runs Ray tasks (:mod:`hoilgen.ray_executor`). Either way a
-shard's bytes depend only on the configuration and its index. ``--out`` may be an object-store URL: the same rules over a
-bucket prefix (:mod:`hoilgen.bucket_out`), without the locks.
+shard's bytes depend only on the configuration and its index. ``--out`` may be an object-store URL:
+the same rules over a bucket prefix (:mod:`hoilgen.bucket_out`), without the locks.
 
 The output folder:
 
@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import math
 import os
 import re
 import shutil

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hoilgen import workers
+from hoilgen.cli import main
 from hoilgen.errors import UserError
 from hoilgen.plan import RenderConfig, RunOptions
 from hoilgen.shards import open_shard
@@ -97,3 +98,22 @@ def test_the_command_can_start_its_workers_before_it_loads_the_render_stack():
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "", f"the pool's import pulled in: {proc.stdout.strip()}"
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--out", "{file}"], "exists and is not a folder"),
+    (["--root", "{missing}"], "root not found"),
+])
+def test_the_command_stops_its_early_workers_on_a_user_error_with_one_line(tmp_path, capsys, flags, words):
+    afile = tmp_path / "a-file"
+    afile.write_text("not a folder")
+    values = {"file": str(afile), "missing": str(tmp_path / "missing")}
+    args = ["render", "--dataset", "behave", "--frames", "8", "--shard-size", "4", "--workers", "2",
+            "--out", str(tmp_path / "out"), *(f.format(**values) for f in flags)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    stderr = capsys.readouterr().err
+    assert exit_info.value.code == 2
+    assert stderr.startswith("hoilgen: error:") and stderr.count("\n") == 1 and words in stderr, stderr
+    assert not multiprocessing.active_children()
+    assert afile.read_text() == "not a folder"
