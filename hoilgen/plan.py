@@ -231,7 +231,7 @@ HELP = {
     "min_points": "skip frames whose human gets fewer points",
     "root": "dataset release folder (default: procedural source)",
     "body_model": "with --root: 'open' or a folder of SMPL-family files",
-    "workers": "worker processes",
+    "workers": "rendering processes: this one and W-1 spawned workers, each taking whole shards",
     "part": "K/N: render only shards K-1, K-1+N, ... (cluster jobs)",
     "resume": "keep complete shards, redo the rest",
     "overwrite": "replace the shards already in --out",
@@ -256,6 +256,18 @@ def open_sensor(config: RenderConfig) -> sensors.Sensor:
         return sensors.load_sensor(config.sensor)
     return sensors.uniform_sensor(DEFAULT_BEAMS if config.beams is None else config.beams, vfov=config.vfov,
                                   azimuth_step_deg=config.azimuth_step)
+
+
+def resolve_backend(backend: str) -> str:
+    """``auto`` -> the primary ray-casting backend that imports here; a named one must import."""
+    available = raycast.available_backends()
+    if backend == "auto":
+        if not available:
+            raise UserError("no ray-casting backend can be imported (neither open3d nor embreex)")
+        return available[0]
+    if backend not in available:
+        raise UserError(f"--backend {backend} cannot be imported here; available: {', '.join(available) or 'none'}")
+    return backend
 
 
 def open_source(config: RenderConfig) -> Source:
