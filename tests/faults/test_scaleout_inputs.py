@@ -41,10 +41,15 @@ def test_bad_out_urls_are_one_line(capsys, url, extra, words):
     _one_error_line(code, stderr, words)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("gcsfs") is not None, reason="gcsfs is installed here")
+# fsspec protocols and the packages they need; the test takes one whose package is not installed
+ABSENT = [(p, m) for p, m in (("az", "adlfs"), ("oci", "ocifs"), ("webdav", "webdav4")) if not importlib.util.find_spec(m)]
+
+
+@pytest.mark.skipif(not ABSENT, reason="every candidate protocol's package is installed here")
 def test_a_protocol_without_its_package_says_so(capsys):
-    code, _, stderr = _run(_render("gs://bucket/out"), capsys)
-    _one_error_line(code, stderr, "gs://", "not installed")
+    protocol = ABSENT[0][0]
+    code, _, stderr = _run(_render(f"{protocol}://bucket/out"), capsys)
+    _one_error_line(code, stderr, f"{protocol}://", "not installed")
 
 
 def test_ray_missing_is_one_line(tmp_path, capsys, monkeypatch):

@@ -11,6 +11,7 @@ import logging
 import os
 import socket
 from collections.abc import Iterator
+from unittest import mock
 
 os.environ.setdefault("GCSFS_EXPERIMENTAL_ZB_HNS_SUPPORT", "false")
 
@@ -30,20 +31,12 @@ def gcs_endpoint(bucket: str = "hoil") -> Iterator[str]:
 
     if gcsfs.GCSFileSystem is not GCSFileSystem:
         raise RuntimeError("gcsfs was imported with its experimental gRPC route on: import tests.helpers.gcs first")
-    env = {"STORAGE_EMULATOR_HOST": f"http://127.0.0.1:{port}"}
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-
     server = create_server("127.0.0.1", port, in_memory=True, default_bucket=bucket)
     server.start()
-    gcsfs.GCSFileSystem.clear_instance_cache()
-    try:
-        yield f"gs://{bucket}"
-    finally:
+    with mock.patch.dict(os.environ, {"STORAGE_EMULATOR_HOST": f"http://127.0.0.1:{port}"}):
         gcsfs.GCSFileSystem.clear_instance_cache()
-        server.stop()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        try:
+            yield f"gs://{bucket}"
+        finally:
+            gcsfs.GCSFileSystem.clear_instance_cache()
+            server.stop()

@@ -7,6 +7,7 @@ import contextlib
 import logging
 import os
 from collections.abc import Iterator
+from unittest import mock
 
 
 @contextlib.contextmanager
@@ -22,17 +23,11 @@ def s3_endpoint(bucket: str = "hoil") -> Iterator[str]:
     host, port = server.get_host_and_port()
     env = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1",
            "AWS_ENDPOINT_URL": f"http://{host}:{port}"}
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    S3FileSystem.clear_instance_cache()
-    try:
-        S3FileSystem().mkdir(bucket)
-        yield f"s3://{bucket}"
-    finally:
+    with mock.patch.dict(os.environ, env):  # restored on the way out
         S3FileSystem.clear_instance_cache()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        server.stop()
+        try:
+            S3FileSystem().mkdir(bucket)
+            yield f"s3://{bucket}"
+        finally:
+            S3FileSystem.clear_instance_cache()
+            server.stop()
