@@ -35,17 +35,19 @@ from __future__ import annotations
 import numpy as np
 
 SLACK = 1e-5  # widening of every face's azimuth and slope bounds (radians; slope units)
+MIN_FACES = 2000  # below this many candidates the BVH build costs less than the test: all are kept
 AZIMUTH_BINS = 512  # azimuth cells over the rays' span: finer is tighter, any count is conservative
 
 
 def reachable_faces(vertices: np.ndarray, faces: np.ndarray, candidates: np.ndarray, origins: np.ndarray,
-                    directions: np.ndarray, ring: np.ndarray) -> np.ndarray:
+                    directions: np.ndarray, ring: np.ndarray, min_faces: int = MIN_FACES) -> np.ndarray:
     """The subset of ``candidates`` (indices into ``faces``, kept in their order) that some ray may hit.
 
     The rays are a sensor's (:class:`hoilgen.sensors.Rays`): ray ``n`` leaves ``origins[n]`` along
     ``directions[n]`` and belongs to beam ``ring[n]``. Every face a ray can hit is kept; all candidates
-    are kept when an origin is off the z axis (not the sensor frame), a ray points straight up or down,
-    or the mesh comes near the axis.
+    are kept when there are fewer than ``min_faces`` (a small object's BVH is built faster than it is
+    tested), an origin is off the z axis (not the sensor frame), a ray points straight up or down, or the
+    mesh comes near the axis.
 
     Two passes: faces whose three vertices lie in one gap between beam rows (no row within a vertex's
     margin) go at once, on integer codes of the vertices; the rest get the (row, azimuth) rectangle test.
@@ -53,7 +55,7 @@ def reachable_faces(vertices: np.ndarray, faces: np.ndarray, candidates: np.ndar
     candidates = np.asarray(candidates, dtype=np.int64)
     if len(directions) == 0:
         return candidates[:0]
-    if len(candidates) == 0:
+    if len(candidates) < max(min_faces, 1):
         return candidates
     o = np.asarray(origins)
     if np.any(o[:, 0] != 0) or np.any(o[:, 1] != 0):

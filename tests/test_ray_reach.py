@@ -30,7 +30,7 @@ def _rays(sensor, vertices, phase):
 
 def _assert_same_hits(vertices, faces, candidates, rays):
     full = raycast.build_scene([(vertices, faces[candidates])]).cast(rays.origins, rays.directions)
-    kept = reachable_faces(vertices, faces, candidates, rays.origins, rays.directions, rays.ring)
+    kept = reachable_faces(vertices, faces, candidates, rays.origins, rays.directions, rays.ring, min_faces=0)
     assert np.all(np.diff(kept) > 0) and np.isin(kept, candidates).all()  # a subset, in order
     part = raycast.build_scene([(vertices, faces[kept])]).cast(rays.origins, rays.directions)
     hit = full.hit
@@ -86,14 +86,28 @@ def test_every_face_stays_when_the_test_cannot_decide():
     rays = sensors.sensor_rays(sensor, sensors.AngularWindow.full(), 0.0)
     everything = np.arange(len(faces))
     np.testing.assert_array_equal(
-        reachable_faces(around.vertices, faces, everything, rays.origins, rays.directions, rays.ring), everything)
+        reachable_faces(around.vertices, faces, everything, rays.origins, rays.directions, rays.ring, min_faces=0),
+        everything)
 
     ahead = _body_like((6.0, 0.0, -1.0))
     rays = _rays(sensor, ahead.vertices, 0.0)
     moved = rays.origins + np.array([0.1, 0.0, 0.0], np.float32)  # origins off the axis: not the sensor frame
     everything = np.arange(len(ahead.faces))
     np.testing.assert_array_equal(
-        reachable_faces(ahead.vertices, ahead.faces, everything, moved, rays.directions, rays.ring), everything)
+        reachable_faces(ahead.vertices, ahead.faces, everything, moved, rays.directions, rays.ring, min_faces=0),
+        everything)
+
+
+def test_a_small_mesh_is_kept_whole_and_a_large_one_tested():
+    sensor = sensors.uniform_sensor(64, (-25.0, 3.0))
+    mesh = _body_like((14.0, 0.0, -1.0))
+    faces = np.asarray(mesh.faces)
+    rays = _rays(sensor, mesh.vertices, 0.0)
+    few = np.arange(100)
+    np.testing.assert_array_equal(reachable_faces(mesh.vertices, faces, few, rays.origins, rays.directions,
+                                                  rays.ring), few)
+    assert len(reachable_faces(mesh.vertices, faces, np.arange(len(faces)), rays.origins, rays.directions,
+                               rays.ring)) < 0.6 * len(faces)
 
 
 def test_no_rays_reach_nothing_and_no_candidates_stay_none():
@@ -117,7 +131,8 @@ def test_a_mesh_between_two_beams_is_reached_by_no_ray():
     faces = np.array([[a, a + 1, n + a] for a in range(n - 1)] + [[a + 1, n + a + 1, n + a] for a in range(n - 1)])
     rays = _rays(sensor, vertices, 0.0)
     assert len(rays) > 0
-    assert len(reachable_faces(vertices, faces, np.arange(len(faces)), rays.origins, rays.directions, rays.ring)) == 0
+    assert len(reachable_faces(vertices, faces, np.arange(len(faces)), rays.origins, rays.directions, rays.ring,
+                               min_faces=0)) == 0
 
 
 def test_boxes_out_of_view_are_left_out_and_boxes_a_ray_meets_are_kept():
