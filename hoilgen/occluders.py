@@ -2,9 +2,11 @@
 so that part of the person (or all of it) is hidden, as in street scans.
 
 Drawn once per sequence from its own random stream (``occluders``), so they stand still while the person
-moves behind them and adding them leaves every other draw of the sequence as it was. Each is a box on the
-ground (sunk like walls, so no gap shows on a slope) with its own material for intensity, labelled
-background. An occluder stands on the line of sight from the sensor's mid-sequence position to the
+moves behind them and adding them leaves every other draw of the sequence as it was. Cars, poles and bins
+are boxes on the ground (sunk like walls, so no gap shows on a slope); a pedestrian is a body — the open
+body with its own sex and shape, standing with its arms at its sides, feet on the ground
+(:func:`pedestrian_mesh`) — whose box only keeps it clear of the person's path. Each has its own material
+for intensity; all are labelled background. An occluder stands on the line of sight from the sensor's mid-sequence position to the
 path's centre, between 25 % and 85 % of the way, shifted sideways by up to its half width plus 0.4 m, so
 it covers the person wholly or in part; one that would stand in the person's path (their reach included)
 or within :data:`~hoilgen.placement.SENSOR_CLEARANCE` of the sensor's path is left out.
@@ -16,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hoilgen.body import BodyModel
+from hoilgen.body.shapes import sample_betas
 from hoilgen.geometry import rot_z
 from hoilgen.placement import BODY_REACH, SENSOR_CLEARANCE, WALL_SINK, Box, SequencePlacement, segment_distance
 
@@ -44,13 +48,33 @@ class OccluderConfig:
             raise ValueError(f"occluder max_count must be >= 1, got {self.max_count}")
 
 
+# A person waiting: arms hanging at the sides (shoulders lowered 80 degrees from the T-pose), elbows a little
+# bent, knees straight; SMPL joints and axis-angle rotations (radians).
+STANDING = {16: (0.0, 0.0, -1.396), 17: (0.0, 0.0, 1.396), 18: (0.0, -0.2, 0.0), 19: (0.0, 0.2, 0.0)}
+SEXES = ("male", "female")
+FOOT_SINK = 0.01  # metres: soles pressed into the ground, so no gap shows under them
+
+
+@dataclass(frozen=True, eq=False)
+class OccluderBody:
+    """A pedestrian occluder's body: sex, shape coefficients, heading (radians about z) and the ground point
+    under it (world)."""
+
+    sex: str
+    betas: np.ndarray
+    yaw: float
+    foot: np.ndarray
+
+
 @dataclass(frozen=True, eq=False)
 class Occluder:
-    """One occluder: its kind (a key of :data:`KINDS`), box and material."""
+    """One occluder: its kind (a key of :data:`KINDS`), box and material; a pedestrian also has a ``body``,
+    whose mesh stands where the box is (the box then only keeps it clear of the person's path)."""
 
     kind: str
     box: Box
     material: str
+    body: OccluderBody | None = None
 
 
 def place_occluders(rng: np.random.Generator, config: OccluderConfig, placement: SequencePlacement,
@@ -84,6 +108,30 @@ def place_occluders(rng: np.random.Generator, config: OccluderConfig, placement:
         base = float(placement.ground.height(xy)) - WALL_SINK
         half[2] += 0.5 * WALL_SINK
         box = Box(centre=np.array([xy[0], xy[1], base + half[2]]), rotation=rot_z(yaw), half=half)
-        out.append(Occluder(kind=kind, box=box, material=material))
+        body = None
+        if kind == "pedestrian":
+            sex = SEXES[int(rng.integers(len(SEXES)))]
+            betas = sample_betas(rng, 1, sex)[0]
+            facing = yaw + float(rng.choice([0.5, -0.5])) * np.pi + rng.uniform(-0.6, 0.6)  # across the sight line
+            body = OccluderBody(sex=sex, betas=betas, yaw=facing,
+                                foot=np.array([xy[0], xy[1], float(placement.ground.height(xy))]))
+        out.append(Occluder(kind=kind, box=box, material=material, body=body))
     return tuple(out)
+
+
+def pedestrian_mesh(body: OccluderBody, model: BodyModel) -> np.ndarray:
+    """The world-frame vertices (V, 3) of a pedestrian occluder (``model``'s faces): ``model`` (the open body,
+    y up) posed standing with the body's shape, turned z up and to its heading, feet on the ground."""
+    pose = np.zeros((1, 72))
+    for joint, rotation in STANDING.items():
+        pose[0, 3 * joint:3 * joint + 3] = rotation
+    betas = np.zeros((1, model.num_betas))
+    k = min(model.num_betas, body.betas.size)
+    betas[0, :k] = body.betas[:k]
+    v = model.forward(pose, betas).vertices[0]
+    z_up = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)  # y up -> z up (a rotation about x)
+    placed = z_up @ rot_z(body.yaw).T
+    placed[:, :2] += body.foot[:2]
+    placed[:, 2] += body.foot[2] - FOOT_SINK - placed[:, 2].min()
+    return placed
 

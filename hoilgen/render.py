@@ -30,7 +30,7 @@ from hoilgen.body import BodyModel, load_body_model
 from hoilgen.body.clothing import Outfit, clothe, draw_outfit, surface_offsets, vertex_normals
 from hoilgen.errors import Skip, UserError
 from hoilgen.frame import Frame, ObjectTemplate
-from hoilgen.occluders import place_occluders
+from hoilgen.occluders import pedestrian_mesh, place_occluders
 from hoilgen.placement import place_sequence
 from hoilgen.plan import RenderConfig, ShardPlan
 from hoilgen.reflectivity import draw_reflectivity
@@ -117,9 +117,11 @@ def render_frame(
 
 
 def sequence_context(
-    source: Source, ref: SequenceRef, start: int, stop: int, config: RenderConfig, sensor: sensors.Sensor
+    source: Source, ref: SequenceRef, start: int, stop: int, config: RenderConfig, sensor: sensors.Sensor,
+    models: BodyModels | None = None,
 ) -> tuple[SequenceContext, list[Frame]]:
-    """Read one sequence once: its whole path places it; frames ``start..stop`` are kept to render."""
+    """Read one sequence once: its whole path places it; frames ``start..stop`` are kept to render. ``models``
+    (loaded once per shard) pose the pedestrian occluders' bodies."""
     path: list[np.ndarray] = []
     kept: list[Frame] = []
     first_time = last_time = None
@@ -152,14 +154,24 @@ def sequence_context(
     if sensor.effects.active:
         reflectivity = draw_reflectivity(
             seeding.rng(config.seed, ref.dataset, ref.sequence, seeding.SEQUENCE_LEVEL, "reflectivity"))
+    occluders = place_occluders(occluder_rng, config.occluders(), placement, path_xy, duration)
+    people = [o for o in occluders if o.body is not None]
+    if people:
+        models = models or BodyModels(config.body_model)
+    background = []
+    for o in people:
+        model = models.open_body(o.body.sex)
+        background.append(scene.BackgroundMesh.of(pedestrian_mesh(o.body, model), model.faces, models.closed(model),
+                                                  o.material))
     context = SequenceContext(
         ref=ref,
         placement=placement,
         first_time=first_time,
         beam_bias=sensors.draw_beam_bias(sensor.noise, sensor.n_beams, bias_rng),
         object_kept=bool(object_rng.random() < config.object_prob),
-        occluders=place_occluders(occluder_rng, config.occluders(), placement, path_xy, duration),
+        occluders=occluders,
         reflectivity=reflectivity,
+        background_meshes=tuple(background),
     )
     return context, kept
 
@@ -238,6 +250,13 @@ class BodyModels:
             self._closed[id(model)] = scene.is_closed(model.faces)
         return self._closed[id(model)]
 
+    def open_body(self, gender: str) -> BodyModel:
+        """The open body of ``gender`` (pedestrian occluders wear it whatever the frames' body model)."""
+        key = ("open", "smpl", gender)
+        if key not in self._loaded:
+            self._loaded[key] = load_body_model("open", gender=gender)
+        return self._loaded[key]
+
     def __call__(self, frame: Frame) -> BodyModel:
         body = frame.body
         key = (body.model, body.family, body.gender)
@@ -267,8 +286,9 @@ def render_shard(
     """Render one shard's frames into a new shard at ``path`` (written under a temporary name and
     renamed into place when complete; ``overwrite`` replaces a shard already there only then); skipped
     frames are counted in the shard's ``skipped``. ``models`` may carry body models loaded for earlier shards."""
+    models = models or BodyModels(config.body_model)
     sequences = [
-        sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor) for piece in plan.slices
+        sequence_context(source, piece.ref, piece.start, piece.stop, config, sensor, models) for piece in plan.slices
     ]
     names = sorted({f.object.template for context, frames in sequences if context.object_kept
                     for f in frames if f.object is not None})
@@ -278,7 +298,6 @@ def render_shard(
     objects = {i: {"name": name, "category": templates[name].category} for name, i in object_ids.items()}
     n_betas = max((f.body.betas.size for _, frames in sequences for f in frames), default=10)
 
-    models = models or BodyModels(config.body_model)
     stats = ShardStats()
     points: list[int] = []
     writer = ShardWriter(

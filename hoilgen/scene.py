@@ -2,9 +2,10 @@
 rays, and their first hits.
 
 The human and the object change every frame and go into a ray-casting scene (a BVH each, built
-per frame). The background (the tilted ground plane, walls, clutter boxes) never changes within
-a sequence and is intersected analytically, exactly (ray-plane, ray-box slabs); a ray's first hit
-is the nearer of the two. Hit kinds: human, object, background, or a miss.
+per frame), with the background's meshes (pedestrian occluders) in view. The rest of the background
+(the tilted ground plane, walls, clutter and occluder boxes) never changes within a sequence and is
+intersected analytically, exactly (ray-plane, ray-box slabs); a ray's first hit is the nearer of the
+two. Hit kinds: human, object, background, or a miss.
 """
 
 from __future__ import annotations
@@ -136,6 +137,26 @@ def visible_faces(vertices: np.ndarray, faces: np.ndarray, origin_heights: np.nd
 
 
 @dataclass(frozen=True, eq=False)
+class BackgroundMesh:
+    """A still mesh of the background (a pedestrian occluder) in the world: vertices, faces, whether it is
+    closed and consistently wound (see :func:`visible_faces`), its material, and a sphere holding it."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    closed: bool
+    material: str
+    centre: np.ndarray
+    radius: float
+
+    @classmethod
+    def of(cls, vertices: np.ndarray, faces: np.ndarray, closed: bool, material: str) -> BackgroundMesh:
+        lo, hi = bounds(vertices)
+        centre = 0.5 * (lo + hi)
+        d = vertices - centre
+        return cls(vertices, faces, closed, material, centre, float(np.sqrt((d * d).sum(axis=1).max())))
+
+
+@dataclass(frozen=True, eq=False)
 class SequenceContext:
     """What every frame of one sequence shares."""
 
@@ -146,6 +167,7 @@ class SequenceContext:
     object_kept: bool
     occluders: tuple[Occluder, ...] = ()
     reflectivity: SceneReflectivity | None = None  # drawn when the sensor's effects need it
+    background_meshes: tuple[BackgroundMesh, ...] = ()  # the pedestrian occluders' bodies
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,6 +205,8 @@ class Scene:
     object_cast: np.ndarray | None
     box_materials: tuple[str, ...] = ()  # material of each box: walls and clutter, then occluders
     human_face_parts: np.ndarray | None = None  # (F,) SMPL part of each human face
+    background_meshes: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()  # in view: vertices, faces, cast
+    background_materials: tuple[str, ...] = ()
 
     @property
     def meshes(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -249,11 +273,19 @@ def frame_scene(
     rays = sensors.sensor_rays(sensor, window, phase)
     if len(rays) == 0:
         raise Skip("outside_fov")
-    ground, boxes = _background_in_sensor_frame(placement, sensor_pose, context.occluders)
-    materials = ("wall",) * len(placement.boxes) + tuple(o.material for o in context.occluders)
+    boxed = tuple(o for o in context.occluders if o.body is None)  # a pedestrian is its mesh, not its box
+    ground, boxes = _background_in_sensor_frame(placement, sensor_pose, boxed)
+    materials = ("wall",) * len(placement.boxes) + tuple(o.material for o in boxed)
     seen = [n for n, box in enumerate(boxes) if box_in_view(box, sensor, window)]
     boxes, materials = tuple(boxes[n] for n in seen), tuple(materials[n] for n in seen)
     heights = sensor.origin_offsets_m
+    rot_w, t_w = sensor_pose[:3, :3], sensor_pose[:3, 3]
+    meshes_seen = []
+    for mesh in context.background_meshes:
+        if sphere_in_view((mesh.centre - t_w) @ rot_w, mesh.radius, sensor, window):
+            v = (mesh.vertices - t_w) @ rot_w
+            cast = visible_faces(v, mesh.faces, heights) if mesh.closed else np.arange(len(mesh.faces))
+            meshes_seen.append((mesh, (v, mesh.faces, cast)))
     faces = posed.model.faces
     return Scene(
         frame=frame, sensor_pose=sensor_pose, native_to_world=native_to_world,
@@ -265,12 +297,15 @@ def frame_scene(
             visible_faces(obj_v, obj_f, heights) if template_closed else np.arange(len(obj_f))),
         box_materials=materials,
         human_face_parts=posed.model.face_parts,
+        background_meshes=tuple(m for _, m in meshes_seen),
+        background_materials=tuple(mesh.material for mesh, _ in meshes_seen),
     )
 
 
 def reached_meshes(scene: Scene) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]]:
-    """What the frame's rays are cast against: per mesh (human, then object) its surface with only the faces
-    a ray can reach (:mod:`hoilgen.ray_reach`), and those faces' numbers in the whole mesh."""
+    """What the frame's rays are cast against: per mesh (human, object, then background meshes from geometry 2
+    on) its surface with only the faces a ray can reach (:mod:`hoilgen.ray_reach`), and those faces' numbers
+    in the whole mesh."""
     rays = scene.rays
     casts = [reachable_faces(scene.human_surface, scene.human_faces, scene.human_cast, rays.origins,
                              rays.directions, rays.ring)]
@@ -279,6 +314,12 @@ def reached_meshes(scene: Scene) -> tuple[list[tuple[np.ndarray, np.ndarray]], l
         casts.append(reachable_faces(scene.object_vertices, scene.object_faces, scene.object_cast,
                                      rays.origins, rays.directions, rays.ring))
         meshes.append((scene.object_vertices, scene.object_faces[casts[1]]))
+    for v, f, cast in scene.background_meshes:  # pedestrian occluders: geometries 2, 3, ...
+        if len(casts) == 1:
+            meshes.append((np.zeros((0, 3)), np.zeros((0, 3), np.int64)))  # no object: keep geometry numbers
+            casts.append(np.zeros(0, np.int64))
+        casts.append(reachable_faces(v, f, cast, rays.origins, rays.directions, rays.ring))
+        meshes.append((v, f[casts[-1]]))
     return meshes, casts
 
 
@@ -295,11 +336,12 @@ def merged_hits(scene: Scene, hits: raycast.MeshHits, casts: list[np.ndarray]) -
     """The mesh hits of :func:`first_hits` (face numbers within ``casts``) merged with the analytic background."""
     rays = scene.rays
     face = np.full(len(hits.face), -1, dtype=np.int64)
-    for g, cast in enumerate(casts):
+    for g, cast in enumerate(casts[:2]):
         on = hits.geometry == g
         face[on] = cast[hits.face[on]]  # back to the whole mesh's face numbers
+    kind = np.where(hits.geometry >= 2, HIT_BACKGROUND, hits.geometry)  # background meshes: no face labels
     background_t = intersect_background(rays.origins, rays.directions, scene.ground, scene.boxes)
-    return nearest_hits(hits.t, hits.geometry, face, background_t)
+    return nearest_hits(hits.t, kind, face, background_t)
 
 
 def finite(*arrays: np.ndarray) -> bool:
@@ -343,9 +385,15 @@ def box_in_view(box: Box, sensor: sensors.Sensor, window: sensors.AngularWindow,
                 margin_deg: float = VIEW_MARGIN_DEG) -> bool:
     """Whether any direction into ``box`` (sensor frame) may lie within ``margin_deg`` of ``window``: a box
     outside it cannot meet a ray of the window, nor a beam footprint around one (footprints spread by
-    milliradians), so the scene leaves it out. Judged on the box's bounding sphere, from every beam origin."""
-    radius = float(np.sqrt(box.half @ box.half))
-    x, y, z = (float(c) for c in box.centre)
+    milliradians), so the scene leaves it out. Judged on the box's bounding sphere (:func:`sphere_in_view`)."""
+    return sphere_in_view(box.centre, float(np.sqrt(box.half @ box.half)), sensor, window, margin_deg)
+
+
+def sphere_in_view(centre: np.ndarray, radius: float, sensor: sensors.Sensor, window: sensors.AngularWindow,
+                   margin_deg: float = VIEW_MARGIN_DEG) -> bool:
+    """Whether any direction into the sphere (sensor frame) may lie within ``margin_deg`` of ``window``, from
+    every beam origin."""
+    x, y, z = (float(c) for c in centre)
     across = math.hypot(x, y)
     if across <= radius or window.azimuth_span_deg >= 360.0:
         return True  # the sphere surrounds the rotation axis, or every azimuth is cast
@@ -441,24 +489,32 @@ def surface_hits(scene: Scene, origins: np.ndarray, directions: np.ndarray, back
         human_v = human_v + shift[0]
         object_v = None if object_v is None else object_v + shift[1]
     meshes = [(human_v, scene.human_faces[scene.human_cast])]
-    if object_v is not None:
-        meshes.append((object_v, scene.object_faces[scene.object_cast]))
+    meshes.append((np.zeros((0, 3)), np.zeros((0, 3), np.int64)) if object_v is None
+                  else (object_v, scene.object_faces[scene.object_cast]))
+    meshes += [(v, f[cast]) for v, f, cast in scene.background_meshes]  # geometries 2, 3, ...
     o = np.ascontiguousarray(origins, np.float32)
     d = np.ascontiguousarray(directions, np.float32)
     cast = raycast.build_scene(meshes, backend=backend, threads=1).cast(o, d)
     face = np.full(len(cast.face), -1, dtype=np.int64)
-    for g, faces_cast in enumerate((scene.human_cast, scene.object_cast)[: len(meshes)]):
+    for g, faces_cast in enumerate((scene.human_cast, scene.object_cast)):
         on = cast.geometry == g
-        face[on] = faces_cast[cast.face[on]]
+        if faces_cast is not None and on.any():
+            face[on] = faces_cast[cast.face[on]]
     o64, d64 = o.astype(np.float64), d.astype(np.float64)
     bt, which, normal = background_hits(o64, d64, scene.ground, scene.boxes)
-    hits = nearest_hits(cast.t, cast.geometry, face, bt)
+    kind = np.where(cast.geometry >= 2, HIT_BACKGROUND, cast.geometry)
+    hits = nearest_hits(cast.t, kind, face, bt)
 
     rho = np.zeros(len(bt))
     box_rho = reflectivity.of(scene.box_materials)
     background = hits.kind == HIT_BACKGROUND
     rho[background] = np.where(which[background] < 0, reflectivity.values["ground"],
                                box_rho[np.maximum(which[background], 0)] if box_rho.size else 0.0)
+    mesh_rho = reflectivity.of(scene.background_materials)
+    for n, (v, f, faces_cast) in enumerate(scene.background_meshes):  # a background mesh nearer than the rest
+        on = np.flatnonzero(background & (cast.geometry == n + 2) & (hits.t == cast.t.astype(np.float64)))
+        rho[on] = mesh_rho[n]
+        normal[on] = face_normals(v, f[faces_cast[cast.face[on]]])
     human, obj = hits.kind == HIT_HUMAN, hits.kind == HIT_OBJECT
     rho[human] = reflectivity.parts(scene.human_face_parts[hits.face[human]])
     rho[obj] = reflectivity.values["object"]
