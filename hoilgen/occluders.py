@@ -15,13 +15,15 @@ or within :data:`~hoilgen.placement.SENSOR_CLEARANCE` of the sensor's path is le
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hoilgen.body import BodyModel
-from hoilgen.body.shapes import sample_betas
 from hoilgen.geometry import rot_z
 from hoilgen.placement import BODY_REACH, SENSOR_CLEARANCE, WALL_SINK, Box, SequencePlacement, segment_distance
+
+if TYPE_CHECKING:
+    from hoilgen.body import BodyModel
 
 # Kind -> (material, half-extent ranges (x, y, z) in metres): a parked car (4.2-4.9 x 1.7-1.9 x 1.4-1.6 m),
 # a pole (8-20 cm thick, 2.5-5 m tall), a wheelie bin (0.5-0.7 m, 0.9-1.2 m tall), a pedestrian (a box of
@@ -110,6 +112,8 @@ def place_occluders(rng: np.random.Generator, config: OccluderConfig, placement:
         box = Box(centre=np.array([xy[0], xy[1], base + half[2]]), rotation=rot_z(yaw), half=half)
         body = None
         if kind == "pedestrian":
+            from hoilgen.body.shapes import sample_betas  # scipy: only when a pedestrian is drawn
+
             sex = SEXES[int(rng.integers(len(SEXES)))]
             betas = sample_betas(rng, 1, sex)[0]
             facing = yaw + float(rng.choice([0.5, -0.5])) * np.pi + rng.uniform(-0.6, 0.6)  # across the sight line
