@@ -103,8 +103,12 @@ class BucketLease:
     def _create(self) -> bool:
         try:
             self.bucket.fs.pipe_file(self.bucket.path(self.name), self._content(), mode="create")
-        except (FileExistsError, OSError) as exc:
-            if self.bucket.has(self.name):
+        except OSError as exc:  # FileExistsError, or the store's refusal of a create-only write (S3: 412)
+            try:
+                taken = self.bucket.has(self.name)
+            except OSError:
+                taken = False
+            if taken:
                 return False
             raise UserError(f"cannot write the render lease {self.bucket.child(self.name)}: {exc}") from None
         return True

@@ -103,12 +103,14 @@ def test_a_renewed_lease_stays_and_one_taken_over_is_reported(bucket):
     assert json.loads(bucket.read(WHOLE))["owner"] == "thief:1"  # not ours: left alone
 
 
-def test_an_object_in_the_lease_s_place_that_is_not_a_lease_is_one_line(bucket):
-    bucket.write(WHOLE, b"my notes")
+@pytest.mark.parametrize("content", [b"my notes", b"[1, 2]", b'{"owner": "x", "expires": "soon"}', b'{"owner": "x"}',
+                                     b"\xff\xfe"])
+def test_an_object_in_the_lease_s_place_that_is_not_a_lease_is_one_line(bucket, content):
+    bucket.write(WHOLE, content)
     with pytest.raises(UserError) as refused:
         BucketLease(bucket, 1, 1).__enter__()
-    assert "not a hoil render lease" in str(refused.value)
-    assert bucket.read(WHOLE) == b"my notes"
+    assert "not a hoil render lease" in str(refused.value) and "\n" not in str(refused.value)
+    assert bucket.read(WHOLE) == content
 
 
 def test_a_render_into_a_leased_prefix_ends_in_one_line_and_writes_nothing(bucket, capsys):

@@ -66,3 +66,11 @@ def test_a_render_into_gcs_is_the_local_render_and_resumes_there(prefix, tmp_pat
     bucket.fs.rm_file(bucket.path("shard-00001.zarr/zarr.json"))  # a publish cut short
     assert render(url, "--resume") == 0
     assert {k: bucket.read(k) for k in sorted(bucket.keys())} == local
+
+
+def test_a_gcs_bucket_that_does_not_exist_is_one_line(endpoint, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["render", "--dataset", "road", "--frames", "2", "--out", "gs://no-such-bucket-here/out"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and err.startswith("hoilgen: error: cannot write to --out gs://no-such-bucket-here")
+    assert err.count("\n") == 1 and "Traceback" not in err
